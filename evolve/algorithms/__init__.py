@@ -1,0 +1,9 @@
+"""The algorithm registry: name -> class. Config sections and contract tests are built from it."""
+
+from evolve.algorithms.base import Algorithm
+from evolve.algorithms.ga import GeneticAlgorithm
+from evolve.algorithms.random_search import RandomSearch
+
+ALGORITHMS: dict[str, type[Algorithm]] = {cls.name: cls for cls in (GeneticAlgorithm, RandomSearch)}
+
+__all__ = ["ALGORITHMS", "Algorithm"]

@@ -1,0 +1,83 @@
+"""A genetic algorithm over parameter vectors, in the style of Such et al.'s deep GA.
+
+Each generation keeps the `elite` best unchanged, and breeds the rest from parents chosen by
+truncation selection (uniformly among the best `truncation` fraction) or by tournaments, with
+optional uniform crossover and Gaussian mutation. Failed candidates rank below every valid one.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from evolve.algorithms.base import Algorithm, ranking
+from evolve.settings import setting
+
+
+@dataclass(frozen=True)
+class GASettings:
+    """The `[ga]` section."""
+
+    pop_size: int = setting(100, low=2, doc="individuals per generation")
+    elite: int = setting(1, low=0, doc="best individuals copied unchanged into the next generation")
+    selection: str = setting(
+        "truncation", choices=("truncation", "tournament"), doc="parent selection"
+    )
+    truncation: float = setting(0.2, above=0.0, high=1.0, doc="fraction of the best that breed")
+    tournament_size: int = setting(5, low=1, doc="entrants per tournament (selection = tournament)")
+    sigma: float = setting(0.1, low=0.0, doc="std of the Gaussian mutation")
+    crossover: float = setting(0.0, low=0.0, high=1.0, doc="probability a child has two parents")
+    init_std: float = setting(1.0, low=0.0, doc="std of the initial population's parameters")
+
+    def check(self) -> list[tuple[str, str]]:
+        """Cross-field problems as (key, message)."""
+        problems = []
+        if self.elite >= self.pop_size:
+            problems.append(("elite", f"must be less than pop_size ({self.pop_size})"))
+        if round(self.truncation * self.pop_size) < 1:
+            problems.append(("truncation", f"keeps no parent of {self.pop_size}"))
+        if self.tournament_size > self.pop_size:
+            problems.append(("tournament_size", f"must be at most pop_size ({self.pop_size})"))
+        return problems
+
+
+class GeneticAlgorithm(Algorithm):
+    """Truncation or tournament selection, elitism, crossover, Gaussian mutation."""
+
+    name = "ga"
+    Settings = GASettings
+
+    def __init__(self, settings: GASettings, n_params: int, rng: np.random.Generator) -> None:
+        super().__init__(settings, n_params, rng)
+        shape = (settings.pop_size, n_params)
+        self.population = (settings.init_std * rng.standard_normal(shape)).astype(np.float32)
+
+    def ask(self) -> np.ndarray:
+        """The current population."""
+        return self.population
+
+    def _parents(self, fitness: np.ndarray, order: np.ndarray, n: int) -> np.ndarray:
+        s = self.settings
+        if s.selection == "truncation":
+            n_valid = int(np.isfinite(fitness).sum()) or len(order)
+            pool = order[: min(round(s.truncation * s.pop_size), n_valid)]
+            return pool[self.rng.integers(len(pool), size=n)]
+        entrants = self.rng.integers(s.pop_size, size=(n, s.tournament_size))
+        rank = np.empty(s.pop_size, dtype=np.int64)
+        rank[order] = np.arange(s.pop_size)
+        winners = np.argmin(rank[entrants], axis=1)
+        return entrants[np.arange(n), winners]
+
+    def tell(self, fitness: np.ndarray) -> None:
+        """Breed the next generation from this one's fitness."""
+        s = self.settings
+        order = ranking(fitness)
+        n_children = s.pop_size - s.elite
+        children = self.population[self._parents(fitness, order, n_children)]
+        if s.crossover > 0:
+            mates = self.population[self._parents(fitness, order, n_children)]
+            crossed = self.rng.random(n_children) < s.crossover
+            genes = self.rng.random((n_children, self.n_params)) < 0.5
+            children = np.where(crossed[:, None] & genes, mates, children)
+        noise = self.rng.standard_normal((n_children, self.n_params))
+        children = (children + s.sigma * noise).astype(np.float32)
+        self.population = np.concatenate([self.population[order[: s.elite]], children])

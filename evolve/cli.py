@@ -1,0 +1,204 @@
+"""The `evolve` command line: run, evaluate.
+
+Exit codes: 0 success; 2 bad usage, config or run (one line on stderr); 1 unexpected failure or an
+env that raised (one line; the traceback goes to the run's log); 130 after Ctrl-C; 143 after SIGTERM.
+"""
+
+import argparse
+import json
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from types import FrameType
+from typing import Any, NoReturn
+
+import numpy as np
+
+from evolve import __version__, baselines, config, envs, rundir, seeding, store
+from evolve.algorithms import ALGORITHMS
+from evolve.errors import EnvFault, UsageError
+from evolve.evaluation import Setup
+from evolve.lockstep import open_lockstep
+from evolve.policy import MLPActor
+from evolve.progress import ProgressLine
+from evolve.rollout import play
+from evolve.session import Terminated, execute
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="evolve", description="Neuroevolution of policies for Gymnasium envs.")
+    parser.add_argument("--version", action="version", version=f"evolve {__version__}")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = commands.add_parser(
+        "run", help="evolve a population (default: the CartPole-v1 GA preset)"
+    )
+    run.add_argument(
+        "source", nargs="?", help=f"preset ({', '.join(config.preset_names())}) or CONFIG.toml"
+    )
+    run.add_argument("--env", help="Gymnasium env id, or module:Id")
+    run.add_argument("--algo", choices=tuple(ALGORITHMS), help="algorithm")
+    run.add_argument("--seed", type=int)
+    run.add_argument("--generations", type=int)
+    run.add_argument("--pop-size", type=int)
+    run.add_argument("--episodes", type=int, help="episodes per fitness evaluation")
+    run.add_argument("--workers", type=int)
+    run.add_argument("--backend", choices=("serial", "process"))
+    run.add_argument("--name", help="run directory name (default: env-algo-seed-time)")
+    run.add_argument("--dir", default="populations", help="populations directory")
+    run.add_argument("--target", type=float, help="stop when the held-out return reaches R")
+    run.add_argument("--max-env-steps", type=int, help="stop after N training env steps")
+    run.add_argument("--max-episode-steps", type=int, help="episode step limit")
+    run.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="section.key=value"
+    )
+    run.add_argument("--quiet", action="store_true", help="no progress lines")
+
+    ev = commands.add_parser(
+        "evaluate", help="play a run's champion (or a baseline) on fresh episodes"
+    )
+    ev.add_argument("name", nargs="?", help="run name")
+    ev.add_argument("--policy", help="a named baseline policy instead of a run (basic)")
+    ev.add_argument("--env", help="env id (default: the run's env)")
+    ev.add_argument("--episodes", type=int, default=100)
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.add_argument("--dir", default="populations", help="populations directory")
+    return parser
+
+
+FLAGS = {
+    "env": ("env", "id"),
+    "algo": ("run", "algorithm"),
+    "seed": ("run", "seed"),
+    "generations": ("run", "generations"),
+    "episodes": ("evaluation", "episodes"),
+    "workers": ("evaluation", "workers"),
+    "backend": ("evaluation", "backend"),
+    "target": ("run", "target"),
+    "max_env_steps": ("run", "max_env_steps"),
+    "max_episode_steps": ("env", "max_episode_steps"),
+}
+
+
+def _run_config(args: argparse.Namespace) -> tuple[config.Config, envs.EnvInfo]:
+    sources = config.load_source(args.source)
+    for flag, (section, key) in FLAGS.items():
+        value = getattr(args, flag)
+        if value is not None:
+            sources.set(section, key, value, f"--{flag.replace('_', '-')}")
+    for assignment in args.set:
+        config.apply_assignment(sources, assignment)
+    if args.pop_size is not None:
+        algorithm = sources.values.get(("run", "algorithm"), "ga")
+        if algorithm not in ALGORITHMS:
+            algorithm = "ga"
+        sources.set(algorithm, "pop_size", args.pop_size, "--pop-size")
+    return config.resolve(config.build(sources), sources)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    cfg, info = _run_config(args)
+    default = rundir.default_name(cfg.env.id, cfg.run.algorithm, cfg.run.seed)
+    run_dir = rundir.create(Path(args.dir), args.name, default)
+    reporters = () if args.quiet or not sys.stderr.isatty() else (ProgressLine(),)
+    outcome = execute(cfg, info, run_dir, reporters)
+    held = "not evaluated" if outcome.eval_return is None else f"{outcome.eval_return:.2f}"
+    verdict = "solved" if outcome.solved else f"stopped ({outcome.reason})"
+    print(
+        f"{verdict}: {cfg.env.id} with {cfg.run.algorithm} after {outcome.generations} generations, "
+        f"{outcome.env_steps} env steps, {outcome.seconds:.1f} s; champion training "
+        f"{outcome.champion_fitness:.2f}, held-out {held} (target {cfg.run.target:g}); run {run_dir}"
+    )
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    if args.episodes < 1:
+        raise UsageError(f"--episodes {args.episodes}: must be >= 1")
+    if args.seed < 0:
+        raise UsageError(f"--seed {args.seed}: must be >= 0")
+    if (args.name is None) == (args.policy is None):
+        raise UsageError("evaluate takes a run NAME or --policy NAME (one of them)")
+    actor: Any
+    if args.policy is not None:
+        env_id = args.env or "CartPole-v1"
+        try:
+            info = envs.describe(env_id)
+        except UsageError as exc:
+            raise UsageError(f"--env {env_id}: {exc}") from exc
+        actor = baselines.baseline(args.policy, info)
+        max_steps = info.max_episode_steps or 1000
+        label = f"baseline {args.policy}"
+    else:
+        run_dir = rundir.find(Path(args.dir), args.name)
+        cfg, info = config.resolve(config.load_file(run_dir / rundir.CONFIG_FILE))
+        if args.env is not None and args.env != cfg.env.id:
+            raise UsageError(f"--env {args.env}: run {args.name} was evolved on {cfg.env.id}")
+        setup = Setup.from_config(cfg, info)
+        params, _ = store.load_champion(run_dir, setup.layout().n_params)
+        actor = MLPActor(setup.layout(), params[None])
+        max_steps = cfg.env.max_episode_steps
+        label = f"champion of {args.name}"
+    seeds = seeding.evaluate_episode_seeds(args.seed, args.episodes)
+    episodes = play(actor, open_lockstep(info, max_steps, use_vector_env=True), seeds)
+    if episodes.failed[0]:
+        raise UsageError(f"{label} failed on {info.id}: {episodes.reasons[0]}")
+    returns = episodes.returns[0]
+    threshold = info.reward_threshold
+    result = {
+        "env": info.id,
+        "policy": label,
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "mean": float(returns.mean()),
+        "std": float(returns.std()),
+        "min": float(returns.min()),
+        "max": float(returns.max()),
+        "threshold": threshold,
+        "solved": bool(threshold is not None and returns.mean() >= threshold),
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        verdict = (
+            "no reward threshold"
+            if threshold is None
+            else (f"{'solved' if result['solved'] else 'not solved'} (threshold {threshold:g})")
+        )
+        print(
+            f"{info.id}, {label}: {args.episodes} episodes, mean {result['mean']:.2f} "
+            f"+- {result['std']:.2f}, min {result['min']:.2f}, max {result['max']:.2f}; {verdict}"
+        )
+    return 0
+
+
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    raise Terminated()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `evolve` console script; returns the exit code."""
+    args = _parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    np.seterr(all="ignore")  # NaN/inf are detected and reported, not warned about
+    try:
+        return {"run": _cmd_run, "evaluate": _cmd_evaluate}[args.command](args)
+    except UsageError as exc:
+        print(f"evolve: error: {exc}", file=sys.stderr)
+        return 2
+    except EnvFault as fault:
+        print(f"evolve: error: {fault}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("evolve: interrupted", file=sys.stderr)
+        return 130
+    except Terminated:
+        print("evolve: terminated", file=sys.stderr)
+        return 143

@@ -1,0 +1,22 @@
+"""The two kinds of failure a user is told about in one line.
+
+`UsageError` is the user's to fix (bad flag, config value, run name): exit 2.
+`EnvFault` is a bug in the environment (it raised): exit 1.
+"""
+
+
+class UsageError(Exception):
+    """Bad usage, bad configuration or a bad/missing run: exit code 2, one line on stderr."""
+
+
+class EnvFault(Exception):
+    """The environment raised an exception: exit code 1, one line naming the env and the message."""
+
+    def __init__(self, env_id: str, message: str, traceback_text: str = "") -> None:
+        super().__init__(env_id, message, traceback_text)
+        self.env_id = env_id
+        self.message = message
+        self.traceback_text = traceback_text
+
+    def __str__(self) -> str:
+        return f"environment {self.env_id} raised: {self.message}"

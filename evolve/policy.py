@@ -1,0 +1,215 @@
+"""The MLP policy: a flat float32 parameter vector <-> layers, and a batched forward pass.
+
+A population is a `(P, D)` array, one flat vector per individual. Each layer's weights are stored
+row-major `(inputs, outputs)` followed by its biases. A forward pass takes observations shaped
+`(P, E, obs_dim)` (E episodes per individual) and runs one stacked `numpy.matmul` per layer: each
+individual's `(E, inputs) @ (inputs, outputs)` product has the same shape whatever the chunk it is
+evaluated in, which keeps results bit-identical across worker counts (BLAS results can change with
+the shape of a product, never with the number of products stacked).
+"""
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from evolve import noise
+
+
+def _elu(x: np.ndarray) -> np.ndarray:
+    return np.where(x > 0, x, np.expm1(np.minimum(x, 0)))
+
+
+def _relu(x: np.ndarray) -> np.ndarray:
+    return np.maximum(x, 0)
+
+
+ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "tanh": np.tanh,
+    "elu": _elu,
+    "relu": _relu,
+}
+
+
+class ActionHead:
+    """Turns the network's outputs `z` (..., n_outputs) into env actions."""
+
+    n_outputs: int
+    noise_dims: int
+
+    def greedy(self, z: np.ndarray) -> np.ndarray:
+        """The most likely action."""
+        raise NotImplementedError
+
+    def sample(self, z: np.ndarray, key: int, counters: tuple[np.ndarray, ...]) -> np.ndarray:
+        """A sampled action; the noise is a function of (key, counters) only."""
+        raise NotImplementedError
+
+
+class BinaryHead(ActionHead):
+    """Discrete(2): one sigmoid unit giving the probability of the first action (the CartPole classic)."""
+
+    n_outputs = 1
+    noise_dims = 1
+
+    def __init__(self, start: int = 0) -> None:
+        self.start = start
+
+    def greedy(self, z: np.ndarray) -> np.ndarray:
+        """First action when its probability sigmoid(z) >= 0.5, i.e. z >= 0."""
+        return np.where(z[..., 0] >= 0, self.start, self.start + 1).astype(np.int64)
+
+    def sample(self, z: np.ndarray, key: int, counters: tuple[np.ndarray, ...]) -> np.ndarray:
+        """First action with probability sigmoid(z)."""
+        p_first = 1.0 / (1.0 + np.exp(-z[..., 0].astype(np.float64)))
+        u = noise.uniform(key, *counters)
+        return np.where(u < p_first, self.start, self.start + 1).astype(np.int64)
+
+
+class CategoricalHead(ActionHead):
+    """Discrete(n): softmax over n outputs."""
+
+    noise_dims = 1
+
+    def __init__(self, n: int, start: int = 0) -> None:
+        self.n_outputs = n
+        self.start = start
+
+    def greedy(self, z: np.ndarray) -> np.ndarray:
+        """The arg-max output."""
+        return self.start + np.argmax(z, axis=-1).astype(np.int64)
+
+    def sample(self, z: np.ndarray, key: int, counters: tuple[np.ndarray, ...]) -> np.ndarray:
+        """Inverse-CDF sampling of the softmax."""
+        z64 = z.astype(np.float64)
+        p = np.exp(z64 - z64.max(axis=-1, keepdims=True))
+        cdf = np.cumsum(p, axis=-1)
+        u = noise.uniform(key, *counters)[..., None] * cdf[..., -1:]
+        index = np.minimum((cdf <= u).sum(axis=-1), self.n_outputs - 1)
+        return self.start + index.astype(np.int64)
+
+
+class BoxHead(ActionHead):
+    """Box(k,): tanh of k outputs scaled to the bounds; sampling adds Gaussian noise before the tanh."""
+
+    def __init__(self, low: np.ndarray, high: np.ndarray, std: float) -> None:
+        self.low = np.asarray(low, dtype=np.float32)
+        self.high = np.asarray(high, dtype=np.float32)
+        self.n_outputs = int(self.low.size)
+        self.noise_dims = self.n_outputs
+        self.std = std
+
+    def _scale(self, z: np.ndarray) -> np.ndarray:
+        squashed = (np.tanh(z) + np.float32(1.0)) * np.float32(0.5)
+        return (self.low + squashed * (self.high - self.low)).astype(np.float32)
+
+    def greedy(self, z: np.ndarray) -> np.ndarray:
+        """tanh(z) scaled from [-1, 1] to [low, high]."""
+        return self._scale(z)
+
+    def sample(self, z: np.ndarray, key: int, counters: tuple[np.ndarray, ...]) -> np.ndarray:
+        """tanh(z + std * N(0, 1)) scaled to the bounds."""
+        dims = np.arange(self.n_outputs).reshape((1,) * z[..., 0].ndim + (-1,))
+        eps = noise.normal(key, *(c[..., None] for c in counters), dims)
+        return self._scale((z + self.std * eps).astype(np.float32))
+
+
+Layer = tuple[np.ndarray, np.ndarray]
+
+
+@dataclass(frozen=True)
+class MLPLayout:
+    """Layer sizes `(obs_dim, hidden..., n_outputs)`, activation and action head of an MLP policy."""
+
+    sizes: tuple[int, ...]
+    activation: str
+    head: ActionHead
+
+    @property
+    def n_params(self) -> int:
+        """Length of the flat parameter vector."""
+        return sum(i * o + o for i, o in zip(self.sizes[:-1], self.sizes[1:], strict=True))
+
+    def unflatten(self, params: np.ndarray) -> list[Layer]:
+        """Split `(P, D)` flat vectors into contiguous `(P, in, out)` weights and `(P, 1, out)` biases."""
+        params = np.asarray(params, dtype=np.float32)
+        if params.ndim != 2 or params.shape[1] != self.n_params:
+            raise ValueError(f"expected parameters shaped (P, {self.n_params}), got {params.shape}")
+        layers = []
+        offset = 0
+        for i, o in zip(self.sizes[:-1], self.sizes[1:], strict=True):
+            w = params[:, offset : offset + i * o].reshape(-1, i, o)
+            offset += i * o
+            b = params[:, offset : offset + o].reshape(-1, 1, o)
+            offset += o
+            layers.append((np.ascontiguousarray(w), np.ascontiguousarray(b)))
+        return layers
+
+    def outputs(self, layers: list[Layer], obs: np.ndarray) -> np.ndarray:
+        """Network outputs `(P, E, n_outputs)` for observations `(P, E, obs_dim)`."""
+        act = ACTIVATIONS[self.activation]
+        h = np.ascontiguousarray(obs, dtype=np.float32)
+        for k, (w, b) in enumerate(layers):
+            h = np.matmul(h, w) + b
+            if k < len(layers) - 1:
+                h = act(h)
+        return h
+
+
+class MLPActor:
+    """A stack of MLP individuals acting in lockstep on `(P, E, obs_dim)` observations."""
+
+    def __init__(
+        self,
+        layout: MLPLayout,
+        params: np.ndarray,
+        ids: np.ndarray | None = None,
+        sample_key: int | None = None,
+    ) -> None:
+        """Build the stacked layers.
+
+        Args:
+            layout: the MLP's sizes, activation and head.
+            params: `(P, D)` flat parameter vectors.
+            ids: the individuals' indices in their population (they address the sampling noise).
+            sample_key: set for stochastic actions, None for greedy ones.
+
+        """
+        self.layout = layout
+        self._layers = layout.unflatten(params)
+        self.n = self._layers[0][0].shape[0]
+        self.ids = np.arange(self.n) if ids is None else np.asarray(ids)
+        self.sample_key = sample_key
+
+    @classmethod
+    def _from_layers(cls, source: "MLPActor", layers: list[Layer], ids: np.ndarray) -> "MLPActor":
+        actor = cls.__new__(cls)
+        actor.layout, actor._layers, actor.ids = source.layout, layers, ids
+        actor.n, actor.sample_key = len(ids), source.sample_key
+        return actor
+
+    def act(self, obs: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """Actions for every (individual, episode) and whether each output was finite.
+
+        Returns:
+            actions: `(P, E)` integers or `(P, E, k)` floats.
+            finite: `(P, E)` booleans, False where the network produced NaN or inf.
+
+        """
+        z = self.layout.outputs(self._layers, obs)
+        finite = np.isfinite(z).all(axis=-1)
+        head = self.layout.head
+        if self.sample_key is None:
+            return head.greedy(z), finite
+        episodes = obs.shape[1]
+        counters = (
+            self.ids[:, None],
+            np.arange(episodes)[None, :],
+            np.full((1, 1), step, dtype=np.int64),
+        )
+        return head.sample(z, self.sample_key, counters), finite
+
+    def subset(self, rows: np.ndarray) -> "MLPActor":
+        """The actor restricted to the given rows (done only when an individual finishes)."""
+        layers = [(w[rows], b[rows]) for w, b in self._layers]
+        return MLPActor._from_layers(self, layers, self.ids[rows])

@@ -1,0 +1,66 @@
+"""Small envs with known faults, registered for tests (`--env fake_envs:Name-v0`)."""
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+
+class Counter(gym.Env[np.ndarray, Any]):
+    """Observation = [t, last action]; reward 1 per step; episodes of `length` steps.
+
+    `nan_at`: from that step on, the observation is NaN when the last action was 1.
+    `raise_at`: step raises RuntimeError at that step.
+    """
+
+    def __init__(
+        self,
+        length: int = 20,
+        nan_at: int | None = None,
+        raise_at: int | None = None,
+        action_space: gym.Space[Any] | None = None,
+        observation_space: gym.Space[Any] | None = None,
+    ):
+        self.observation_space = observation_space or gym.spaces.Box(
+            -np.inf, np.inf, (2,), np.float32
+        )
+        self.action_space = action_space or gym.spaces.Discrete(2)
+        self.length, self.nan_at, self.raise_at = length, nan_at, raise_at
+        self.t = 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.array([0.0, float(self.np_random.random())], dtype=np.float32), {}
+
+    def step(self, action: Any):
+        self.t += 1
+        if self.raise_at is not None and self.t >= self.raise_at:
+            raise RuntimeError("boom in step")
+        obs = np.array(
+            [self.t / self.length, float(np.asarray(action).ravel()[0])], dtype=np.float32
+        )
+        if (
+            self.nan_at is not None
+            and self.t >= self.nan_at
+            and int(np.asarray(action).ravel()[0]) == 1
+        ):
+            obs[0] = np.nan
+        return obs, 1.0, self.t >= self.length, False, {}
+
+
+gym.register("Counter-v0", entry_point=Counter, max_episode_steps=50)
+gym.register("NaNLate-v0", entry_point=Counter, kwargs={"nan_at": 12}, max_episode_steps=50)
+gym.register("Raising-v0", entry_point=Counter, kwargs={"raise_at": 3}, max_episode_steps=50)
+gym.register(
+    "DictObs-v0",
+    entry_point=Counter,
+    max_episode_steps=50,
+    kwargs={"observation_space": gym.spaces.Dict({"a": gym.spaces.Discrete(2)})},
+)
+gym.register(
+    "MultiBinaryAct-v0",
+    entry_point=Counter,
+    max_episode_steps=50,
+    kwargs={"action_space": gym.spaces.MultiBinary(3)},
+)

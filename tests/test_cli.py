@@ -1,0 +1,212 @@
+"""The CLI through subprocess, with tiny budgets."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import TESTS, run_cli
+
+TINY = ["--generations", "2", "--pop-size", "10", "--episodes", "2", "--set", "run.eval_episodes=3"]
+
+
+def one_line_error(result, code=2):
+    assert result.returncode == code, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    return lines[0]
+
+
+def test_run_then_evaluate(tmp_path):
+    result = run_cli("run", *TINY, "--workers", "2", "--name", "tiny", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    run_dir = tmp_path / "populations" / "tiny"
+    assert {"config.toml", "history.csv", "run.log", "champion.npz", "champion.json"} <= {
+        p.name for p in run_dir.iterdir()
+    }
+    header, *rows = (run_dir / "history.csv").read_text().splitlines()
+    assert (
+        header
+        == "generation,env_steps,evaluations,seconds,best,mean,median,std,min,failed,eval_return"
+    )
+    assert (
+        len(rows) == 2 and rows[-1].split(",")[-1] != ""
+    )  # held-out return on the last generation
+    assert "ForkProcess" in (run_dir / "run.log").read_text()  # worker records reach the log
+    config_text = (run_dir / "config.toml").read_text()
+    assert "pop_size = 10" in config_text and "target = 475.0" in config_text
+
+    evaluated = run_cli("evaluate", "tiny", "--episodes", "5", "--json", cwd=tmp_path)
+    assert evaluated.returncode == 0, evaluated.stderr
+    report = json.loads(evaluated.stdout)
+    assert {"mean", "std", "min", "max", "episodes", "solved"} <= set(report)
+    assert report["episodes"] == 5
+
+
+def test_evaluate_basic_policy():
+    result = run_cli("evaluate", "--policy", "basic", "--env", "CartPole-v1", "--json", cwd=TESTS)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["episodes"] == 100 and not report["solved"]
+    assert 30 < report["mean"] < 60  # the classic rule keeps the pole up for about 40 steps
+    text = run_cli("evaluate", "--policy", "basic", cwd=TESTS)
+    assert "mean" in text.stdout and "not solved (threshold 475)" in text.stdout
+
+
+def test_module_colon_id_env_with_serial_backend(tmp_path):
+    result = run_cli(
+        "run",
+        "--env",
+        "fake_envs:Counter-v0",
+        *TINY,
+        "--backend",
+        "serial",
+        "--name",
+        "fake",
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    result = run_cli(
+        "run",
+        "--env",
+        "fake_envs:Counter-v0",
+        *TINY,
+        "--workers",
+        "2",
+        "--name",
+        "fake2",
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+
+
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["run", "--set", "ga.sigma=-1"], "--set ga.sigma=-1: ga.sigma = -1: must be >= 0.0"),
+        (["run", "--pop-size", "0"], "--pop-size: ga.pop_size = 0: must be >= 2"),
+        (["run", "--env", "Nope-v9"], "--env: env.id = 'Nope-v9'"),
+        (["run", "--env", "fake_envs:DictObs-v0"], "observation space Dict"),
+        (["run", "no-such-preset"], "neither a config file nor a preset"),
+        (["run", "--generations", "many"], "invalid int value"),
+        (["run", "--backend", "gpu"], "invalid choice"),
+        (["evaluate", "no-such-run"], "no run 'no-such-run'"),
+        (["evaluate"], "evaluate takes a run NAME or --policy NAME"),
+        (["evaluate", "--policy", "basic", "--env", "Acrobot-v1"], "plays CartPole only"),
+        (["evaluate", "--policy", "basic", "--episodes", "0"], "--episodes 0: must be >= 1"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(tmp_path, args, expected):
+    assert expected in one_line_error(run_cli(*args, cwd=tmp_path))
+
+
+def test_bad_config_file_names_the_file(tmp_path):
+    path = tmp_path / "my.toml"
+    path.write_text('[ga]\nsigma = "big"\n')
+    assert one_line_error(run_cli("run", str(path), cwd=tmp_path)).endswith(
+        "my.toml: ga.sigma = 'big': must be a number"
+    )
+
+
+def test_existing_run_name_is_refused(tmp_path):
+    (tmp_path / "populations" / "taken").mkdir(parents=True)
+    assert "already exists" in one_line_error(run_cli("run", "--name", "taken", cwd=tmp_path))
+
+
+def test_env_that_raises_exits_1_naming_env_and_message(tmp_path):
+    result = run_cli(
+        "run",
+        "--env",
+        "fake_envs:Raising-v0",
+        *TINY,
+        "--workers",
+        "2",
+        "--name",
+        "boom",
+        cwd=tmp_path,
+    )
+    line = one_line_error(result, code=1)
+    assert "fake_envs:Raising-v0" in line and "boom in step" in line
+    assert "Traceback" in (tmp_path / "populations" / "boom" / "run.log").read_text()
+
+
+def test_nan_individuals_are_warned_about_and_the_run_goes_on(tmp_path):
+    result = run_cli(
+        "run",
+        "--env",
+        "fake_envs:NaNLate-v0",
+        *TINY,
+        "--backend",
+        "serial",
+        "--name",
+        "nan",
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    assert "failed on fake_envs:NaNLate-v0: NaN/inf in the observation" in result.stderr
+    rows = (tmp_path / "populations" / "nan" / "history.csv").read_text().splitlines()[1:]
+    assert any(int(row.split(",")[9]) > 0 for row in rows)
+
+
+def children_of(pid):
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                found.append(int(entry.name))
+    return found
+
+
+def alive(pid):
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signals_exit_with_their_code_and_leave_no_process(tmp_path, sig, code):
+    env = dict(os.environ, PYTHONPATH=str(TESTS))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "evolve",
+            "run",
+            "--generations",
+            "100000",
+            "--target",
+            "inf",
+            "--workers",
+            "2",
+            "--name",
+            "long",
+        ],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    history = tmp_path / "populations" / "long" / "history.csv"
+    deadline = time.time() + 60
+    while time.time() < deadline and not (
+        history.exists() and len(history.read_text().splitlines()) > 2
+    ):
+        time.sleep(0.1)
+    workers = children_of(proc.pid)
+    assert workers, "the run should have worker processes"
+    proc.send_signal(sig)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == code, stderr
+    time.sleep(0.5)
+    assert not [w for w in workers if alive(w)]

@@ -1,0 +1,82 @@
+"""Same config and seed => same history (all but `seconds`), whatever the backend and worker count."""
+
+import csv
+
+import pytest
+
+from evolve import config, rundir
+from evolve.session import execute
+
+
+def history_without_seconds(run_dir):
+    with open(run_dir / "history.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    seconds = rows[0].index("seconds")
+    return [row[:seconds] + row[seconds + 1 :] for row in rows]
+
+
+def run(tmp_path, name, *assignments):
+    sources = config.load_source(None)
+    for text in assignments:
+        config.apply_assignment(sources, text)
+    cfg, info = config.resolve(config.build(sources), sources)
+    run_dir = rundir.create(tmp_path, name, name)
+    execute(cfg, info, run_dir)
+    return history_without_seconds(run_dir), (run_dir / "champion.npz").read_bytes()
+
+
+CASES = {
+    "CartPole-v1": [
+        "env.id=CartPole-v1",
+        "ga.pop_size=30",
+        "run.generations=4",
+        "run.eval_every=2",
+        "run.eval_episodes=5",
+        "run.target=inf",
+    ],
+    "Acrobot-v1": [
+        "env.id=Acrobot-v1",
+        "ga.pop_size=8",
+        "run.generations=2",
+        "evaluation.episodes=2",
+        "env.max_episode_steps=120",
+        "run.eval_episodes=2",
+    ],
+    "Pendulum-stochastic": [
+        "env.id=Pendulum-v1",
+        "ga.pop_size=8",
+        "run.generations=2",
+        "evaluation.episodes=2",
+        "policy.stochastic=true",
+        "run.eval_episodes=2",
+        "ga.crossover=0.5",
+    ],
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_history_is_identical_for_serial_and_1_2_3_workers(tmp_path, case):
+    reference = run(tmp_path, "serial", *CASES[case], "evaluation.backend=serial")
+    assert len(reference[0]) > 2
+    for workers in (1, 2, 3):
+        other = run(
+            tmp_path,
+            f"w{workers}",
+            *CASES[case],
+            "evaluation.backend=process",
+            f"evaluation.workers={workers}",
+            "evaluation.chunks_per_worker=3",
+        )
+        assert other == reference, f"{workers} workers differ from serial"
+
+
+def test_vector_env_and_sub_env_loop_give_the_same_run(tmp_path):
+    args = CASES["CartPole-v1"] + ["evaluation.backend=serial"]
+    assert run(tmp_path, "vec", *args) == run(
+        tmp_path, "loop", *args, "evaluation.vector_env=false"
+    )
+
+
+def test_the_seed_matters(tmp_path):
+    args = CASES["CartPole-v1"] + ["evaluation.backend=serial"]
+    assert run(tmp_path, "s0", *args)[0] != run(tmp_path, "s1", *args, "run.seed=1")[0]

@@ -1,0 +1,133 @@
+import fake_envs  # noqa: F401
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from evolve import envs
+from evolve.errors import EnvFault
+from evolve.evaluation import Evaluator, Setup
+from evolve.lockstep import CartPoleLockstep, SubEnvLoop, open_lockstep
+from evolve.policy import MLPActor
+from evolve.rollout import play
+
+SEEDS = [101, 202, 303]
+
+
+def setup_for(env_id, hidden=(8,), vector_env=True):
+    info = envs.describe(env_id)
+    return Setup(info, info.max_episode_steps or 200, hidden, "tanh", 0.1, vector_env)
+
+
+def population(setup, n, seed=0, scale=1.0):
+    rng = np.random.default_rng(seed)
+    return (scale * rng.normal(size=(n, setup.layout().n_params))).astype(np.float32)
+
+
+def reference_returns(setup, params, seeds):
+    """One env at a time, one step at a time, through plain gymnasium."""
+    layout = setup.layout()
+    returns = np.zeros((len(params), len(seeds)))
+    lengths = np.zeros((len(params), len(seeds)), dtype=np.int64)
+    for p, flat in enumerate(params):
+        actor = MLPActor(layout, flat[None])
+        for e, seed in enumerate(seeds):
+            env = gym.make(setup.info.id, max_episode_steps=setup.max_episode_steps)
+            obs, _ = env.reset(seed=seed)
+            done = False
+            while not done:
+                action = actor.act(obs[None, None].astype(np.float32), 0)[0][0, 0]
+                action = int(action) if action.ndim == 0 else action
+                obs, reward, terminated, truncated, _ = env.step(action)
+                returns[p, e] += reward
+                lengths[p, e] += 1
+                done = terminated or truncated
+    return returns, lengths
+
+
+@pytest.mark.parametrize(
+    "env_id, vector_env",
+    [
+        ("CartPole-v1", True),
+        ("CartPole-v1", False),
+        ("Acrobot-v1", False),
+        ("MountainCar-v0", False),
+    ],
+)
+def test_lockstep_equals_one_env_at_a_time_for_discrete_envs(env_id, vector_env):
+    setup = setup_for(env_id, vector_env=vector_env)
+    params = population(setup, 12)
+    expected, lengths = reference_returns(setup, params, SEEDS)
+    with Evaluator(setup, "serial", 1, 1) as evaluator:
+        result = evaluator.evaluate(params, SEEDS)
+    assert np.array_equal(result.returns, expected)
+    assert np.array_equal(result.lengths, lengths)
+    assert result.env_steps == lengths.sum()
+    np.testing.assert_array_equal(result.fitness, expected.mean(axis=1))
+
+
+def test_lockstep_matches_reference_for_box_actions():
+    # Box actions are continuous: BLAS may round a single-row product differently from the
+    # E-row product of the lockstep pass, so returns agree to float32 precision, not bit for bit.
+    setup = setup_for("Pendulum-v1")
+    params = population(setup, 6)
+    expected, lengths = reference_returns(setup, params, SEEDS)
+    with Evaluator(setup, "serial", 1, 1) as evaluator:
+        result = evaluator.evaluate(params, SEEDS)
+    np.testing.assert_allclose(result.returns, expected, rtol=1e-5)
+    assert np.array_equal(result.lengths, lengths)
+
+
+def test_open_lockstep_uses_the_vector_env_only_where_there_is_one():
+    cartpole, acrobot = envs.describe("CartPole-v1"), envs.describe("Acrobot-v1")
+    assert isinstance(open_lockstep(cartpole, 500, True), CartPoleLockstep)
+    assert isinstance(open_lockstep(cartpole, 500, False), SubEnvLoop)
+    assert isinstance(open_lockstep(acrobot, 500, True), SubEnvLoop)
+
+
+def test_finished_episodes_stop_costing_env_work():
+    info = envs.describe("CartPole-v1")
+    lockstep = open_lockstep(info, 500, True)
+    stepped = []
+    original = lockstep.step
+
+    def counting_step(actions):
+        stepped.append(len(actions))
+        return original(actions)
+
+    lockstep.step = counting_step
+    setup = setup_for("CartPole-v1")
+    episodes = play(MLPActor(setup.layout(), population(setup, 20)), lockstep, SEEDS)
+    assert sum(stepped) == episodes.lengths.sum()
+    assert stepped == sorted(stepped, reverse=True)
+
+
+def test_every_individual_meets_the_same_episodes():
+    setup = setup_for("CartPole-v1")
+    params = np.repeat(population(setup, 1), 4, axis=0)
+    with Evaluator(setup, "serial", 1, 1) as evaluator:
+        result = evaluator.evaluate(params, SEEDS)
+    assert (result.returns == result.returns[0]).all()
+
+
+def test_nan_at_a_late_step_fails_only_that_individual():
+    setup = setup_for("fake_envs:NaNLate-v0", hidden=())
+    layout = setup.layout()
+    # weight on obs[1] (last action) and bias: first always acts 0, second always acts 1
+    params = np.array([[0.0, 0.0, 5.0], [0.0, 0.0, -5.0]], dtype=np.float32)
+    assert layout.n_params == 3
+    with Evaluator(setup, "serial", 1, 1) as evaluator:
+        result = evaluator.evaluate(params, SEEDS)
+    assert result.failed.tolist() == [False, True]
+    assert np.isnan(result.fitness[1]) and result.fitness[0] == 20.0
+    assert "NaN/inf in the observation at step 12" in result.reasons[1]
+    assert result.lengths[1].tolist() == [12, 12, 12]  # stopped at its first NaN, in lockstep
+
+
+def test_env_exception_becomes_env_fault_from_a_worker():
+    setup = setup_for("fake_envs:Raising-v0", hidden=())
+    with Evaluator(setup, "process", 2, 1) as evaluator:
+        with pytest.raises(EnvFault) as info:
+            evaluator.evaluate(population(setup, 4), SEEDS)
+    assert info.value.env_id == "fake_envs:Raising-v0"
+    assert "RuntimeError: boom in step" in str(info.value)
+    assert "Traceback" in info.value.traceback_text

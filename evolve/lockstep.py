@@ -123,7 +123,9 @@ class CartPoleLockstep:
         vec.prev_done = np.zeros(vec.num_envs, dtype=np.bool_)
         single = vec.single_action_space  # batch_space would deep-copy its generator every time
         n = vec.num_envs
-        vec.action_space = gym.spaces.MultiDiscrete(np.full(n, single.n), start=np.full(n, single.start))
+        vec.action_space = gym.spaces.MultiDiscrete(
+            np.full(n, single.n), start=np.full(n, single.start)
+        )
 
     def reset(self, seeds: Sequence[int]) -> np.ndarray:
         """Set each slot to the start state of its seed."""

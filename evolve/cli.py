@@ -8,7 +8,7 @@ import argparse
 import json
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import FrameType
 from typing import Any, NoReturn
@@ -31,7 +31,10 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _parser() -> argparse.ArgumentParser:
+Handler = Callable[[argparse.Namespace], int]
+
+
+def _parser() -> tuple[argparse.ArgumentParser, dict[str, Handler]]:
     parser = _Parser(prog="evolve", description="Neuroevolution of policies for Gymnasium envs.")
     parser.add_argument("--version", action="version", version=f"evolve {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -70,7 +73,8 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--dir", default="populations", help="populations directory")
-    return parser
+    handlers: dict[str, Handler] = {"run": _cmd_run, "evaluate": _cmd_evaluate}
+    return parser, handlers
 
 
 FLAGS = {
@@ -185,11 +189,12 @@ def _on_sigterm(signum: int, frame: FrameType | None) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `evolve` console script; returns the exit code."""
-    args = _parser().parse_args(argv)
+    parser, handlers = _parser()
+    args = parser.parse_args(argv)
     signal.signal(signal.SIGTERM, _on_sigterm)
     np.seterr(all="ignore")  # NaN/inf are detected and reported, not warned about
     try:
-        return {"run": _cmd_run, "evaluate": _cmd_evaluate}[args.command](args)
+        return handlers[args.command](args)
     except UsageError as exc:
         print(f"evolve: error: {exc}", file=sys.stderr)
         return 2

@@ -1,4 +1,4 @@
-"""The `evolve` command line: run, evaluate.
+"""The `evolve` command line: run, resume, evaluate, list.
 
 Exit codes: 0 success; 2 bad usage, config or run (one line on stderr); 1 unexpected failure or an
 env that raised (one line; the traceback goes to the run's log); 130 after Ctrl-C; 143 after SIGTERM.
@@ -6,16 +6,14 @@ env that raised (one line; the traceback goes to the run's log); 130 after Ctrl-
 
 import argparse
 import json
-import signal
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from types import FrameType
 from typing import Any, NoReturn
 
 import numpy as np
 
-from evolve import __version__, baselines, config, envs, rundir, seeding, store
+from evolve import __version__, baselines, config, envs, results, rundir, seeding, store
 from evolve.algorithms import ALGORITHMS
 from evolve.errors import EnvFault, UsageError
 from evolve.evaluation import Setup
@@ -23,7 +21,8 @@ from evolve.lockstep import open_lockstep
 from evolve.policy import MLPActor
 from evolve.progress import ProgressLine
 from evolve.rollout import play
-from evolve.session import Terminated, execute
+from evolve.session import Reporter, execute
+from evolve.signals import GracefulStop
 
 
 class _Parser(argparse.ArgumentParser):
@@ -58,6 +57,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Handler]]:
     run.add_argument("--target", type=float, help="stop when the held-out return reaches R")
     run.add_argument("--max-env-steps", type=int, help="stop after N training env steps")
     run.add_argument("--max-episode-steps", type=int, help="episode step limit")
+    run.add_argument("--checkpoint-every", type=int, help="checkpoint every N generations")
     run.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="section.key=value"
     )
@@ -73,7 +73,24 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Handler]]:
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.add_argument("--dir", default="populations", help="populations directory")
-    handlers: dict[str, Handler] = {"run": _cmd_run, "evaluate": _cmd_evaluate}
+    resume = commands.add_parser("resume", help="continue a saved run from its newest checkpoint")
+    resume.add_argument("name", help="run name")
+    resume.add_argument("--generations", type=int, help="continue until generation TOTAL")
+    resume.add_argument("--workers", type=int)
+    resume.add_argument("--backend", choices=("serial", "process"))
+    resume.add_argument("--dir", default="populations", help="populations directory")
+    resume.add_argument("--quiet", action="store_true", help="no progress lines")
+
+    listing = commands.add_parser("list", help="the runs in a populations directory")
+    listing.add_argument("--dir", default="populations", help="populations directory")
+    listing.add_argument("--json", action="store_true", help="print one JSON array")
+
+    handlers: dict[str, Handler] = {
+        "run": _cmd_run,
+        "evaluate": _cmd_evaluate,
+        "resume": _cmd_resume,
+        "list": _cmd_list,
+    }
     return parser, handlers
 
 
@@ -88,6 +105,7 @@ FLAGS = {
     "target": ("run", "target"),
     "max_env_steps": ("run", "max_env_steps"),
     "max_episode_steps": ("env", "max_episode_steps"),
+    "checkpoint_every": ("run", "checkpoint_every"),
 }
 
 
@@ -107,19 +125,67 @@ def _run_config(args: argparse.Namespace) -> tuple[config.Config, envs.EnvInfo]:
     return config.resolve(config.build(sources), sources)
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
-    cfg, info = _run_config(args)
-    default = rundir.default_name(cfg.env.id, cfg.run.algorithm, cfg.run.seed)
-    run_dir = rundir.create(Path(args.dir), args.name, default)
-    reporters = () if args.quiet or not sys.stderr.isatty() else (ProgressLine(),)
-    outcome = execute(cfg, info, run_dir, reporters)
+def _reporters(args: argparse.Namespace) -> tuple[Reporter, ...]:
+    return () if args.quiet or not sys.stderr.isatty() else (ProgressLine(),)
+
+
+def _execute(
+    args: argparse.Namespace, cfg: config.Config, info: envs.EnvInfo, run_dir: Path, resume: bool
+) -> int:
+    """Run or resume with graceful signal handling; print how it ended."""
+    stop = GracefulStop()
+    stop.install()
+    outcome = execute(cfg, info, run_dir, _reporters(args), stop, resume=resume)
     held = "not evaluated" if outcome.eval_return is None else f"{outcome.eval_return:.2f}"
     verdict = "solved" if outcome.solved else f"stopped ({outcome.reason})"
     print(
         f"{verdict}: {cfg.env.id} with {cfg.run.algorithm} after {outcome.generations} generations, "
         f"{outcome.env_steps} env steps, {outcome.seconds:.1f} s; champion training "
-        f"{outcome.champion_fitness:.2f}, held-out {held} (target {cfg.run.target:g}); run {run_dir}"
+        f"{outcome.champion_fitness:.2f}, last held-out {held} (target {cfg.run.target:g}); "
+        f"run {run_dir}"
     )
+    if stop.requested:
+        print(f"checkpoint written; continue with: evolve resume {run_dir.name}", file=sys.stderr)
+        return stop.exit_code
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    cfg, info = _run_config(args)
+    default = rundir.default_name(cfg.env.id, cfg.run.algorithm, cfg.run.seed)
+    run_dir = rundir.create(Path(args.dir), args.name, default)
+    return _execute(args, cfg, info, run_dir, resume=False)
+
+
+def _cmd_resume(args: argparse.Namespace) -> int:
+    run_dir = rundir.find(Path(args.dir), args.name)
+    path = run_dir / rundir.CONFIG_FILE
+    sources = config.Sources()
+    sources.add_table(config.read_toml(path), str(path))
+    for flag, key in (
+        ("generations", ("run", "generations")),
+        ("workers", ("evaluation", "workers")),
+        ("backend", ("evaluation", "backend")),
+    ):
+        if getattr(args, flag) is not None:
+            sources.set(*key, getattr(args, flag), f"--{flag}")
+    cfg, info = config.resolve(config.build(sources), sources)
+    return _execute(args, cfg, info, run_dir, resume=True)
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    runs = [summary.as_dict() for summary in results.list_runs(Path(args.dir))]
+    if args.json:
+        print(json.dumps(runs))
+        return 0
+    if not runs:
+        print(f"no runs in {args.dir}")
+        return 0
+    columns = ("name", "env", "algorithm", "generation", "best", "solved", "last_change")
+    table = [columns] + [tuple("" if r[c] is None else str(r[c]) for c in columns) for r in runs]
+    widths = [max(len(row[i]) for row in table) for i in range(len(columns))]
+    for row in table:
+        print("  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip())
     return 0
 
 
@@ -183,15 +249,10 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _on_sigterm(signum: int, frame: FrameType | None) -> None:
-    raise Terminated()
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `evolve` console script; returns the exit code."""
     parser, handlers = _parser()
     args = parser.parse_args(argv)
-    signal.signal(signal.SIGTERM, _on_sigterm)
     np.seterr(all="ignore")  # NaN/inf are detected and reported, not warned about
     try:
         return handlers[args.command](args)
@@ -204,6 +265,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("evolve: interrupted", file=sys.stderr)
         return 130
-    except Terminated:
-        print("evolve: terminated", file=sys.stderr)
-        return 143

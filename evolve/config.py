@@ -41,6 +41,8 @@ class RunSection:
     )
     eval_every: int = setting(10, low=0, doc="held-out evaluation every N generations (0: never)")
     eval_episodes: int = setting(100, low=1, doc="episodes of a held-out evaluation")
+    checkpoint_every: int = setting(5, low=1, doc="write a checkpoint every N generations")
+    keep_checkpoints: int = setting(3, low=1, doc="how many of the newest checkpoints to keep")
 
 
 @dataclass(frozen=True)

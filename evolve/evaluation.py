@@ -11,6 +11,7 @@ import logging
 import multiprocessing
 import os
 import signal
+import threading
 import time
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -114,9 +115,18 @@ class Worker:
 _worker: Worker | None = None
 
 
+def _watch_parent(parent: int) -> None:
+    """Exit when the parent process is gone, so that no worker outlives its run."""
+    while os.getppid() == parent:
+        time.sleep(0.2)
+    os._exit(1)
+
+
 def _init_worker(setup: Setup) -> None:
     global _worker
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the main process decides how to stop
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
     _worker = Worker(setup)
 
 
@@ -191,6 +201,12 @@ class Evaluator:
         finally:
             for f in futures:
                 f.cancel()
+
+    def kill(self) -> None:
+        """Kill the workers at once (a second Ctrl-C)."""
+        if self._pool is not None:
+            for process in list(getattr(self._pool, "_processes", {}).values()):
+                process.kill()
 
     def close(self) -> None:
         """Stop the workers."""

@@ -6,11 +6,15 @@ empty cell means "not measured" (e.g. `eval_return` on generations without a hel
 
 import csv
 import math
+import os
 from dataclasses import astuple, dataclass, fields
 from pathlib import Path
 from typing import TextIO
 
 import numpy as np
+
+from evolve.errors import UsageError
+from evolve.store import atomic_write
 
 COLUMNS = (
     "generation",
@@ -85,6 +89,10 @@ class HistoryWriter:
         self._csv.writerow([_cell(v) for v in astuple(row)])
         self._file.flush()
 
+    def sync(self) -> None:
+        """Make the rows written so far durable (before a checkpoint that counts on them)."""
+        os.fsync(self._file.fileno())
+
     def close(self) -> None:
         """Close the file."""
         self._file.close()
@@ -94,3 +102,13 @@ def read(path: Path) -> list[dict[str, str]]:
     """The rows of a history file as dicts of strings (header keys)."""
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
+
+
+def truncate(path: Path, rows: int) -> None:
+    """Keep the header and the first `rows` rows (a resume drops what it will compute again)."""
+    with open(path, newline="") as f:
+        lines = f.read().splitlines(keepends=True)
+    kept = lines[: rows + 1]
+    if len(kept) < rows + 1 or not kept[-1].endswith("\n"):
+        raise UsageError(f"{path}: has fewer than the {rows} rows its checkpoint expects")
+    atomic_write(path, "".join(kept).encode())

@@ -1,12 +1,12 @@
-"""The loop every algorithm runs: ask -> evaluate -> tell -> record -> report.
+"""The loop every algorithm runs: ask -> evaluate -> tell -> record -> checkpoint -> report.
 
 The session owns the bookkeeping once for all algorithms: the generation counter, the champion
-(best valid training fitness so far), cumulative env steps, evaluations and seconds, the held-out
-evaluation that decides `--target`, the history row, the champion file and the reporters.
+(best valid training fitness so far; a tie goes to the newer), cumulative env steps, evaluations and
+seconds, the held-out evaluation that decides `--target`, the history row, the champion file,
+checkpoints and the reporters.
 """
 
 import logging
-import math
 import time
 import traceback
 from dataclasses import dataclass
@@ -14,20 +14,25 @@ from pathlib import Path
 
 import numpy as np
 
-from evolve import __version__, config, logs, rundir, seeding, store
+from evolve import __version__, checkpoint, config, history, logs, rundir, seeding, store
 from evolve.algorithms import ALGORITHMS
 from evolve.algorithms.base import ranking
+from evolve.checkpoint import Progress
 from evolve.config import Config
 from evolve.envs import EnvInfo
-from evolve.errors import EnvFault
+from evolve.errors import EnvFault, UsageError
 from evolve.evaluation import Evaluator, Setup
 from evolve.history import HistoryWriter, Row, statistics
+from evolve.signals import GracefulStop
 
 log = logging.getLogger("evolve.session")
 
-
-class Terminated(BaseException):
-    """Raised in the main thread when SIGTERM arrives."""
+SOLVED, GENERATION_LIMIT, STEP_BUDGET, INTERRUPTED = (
+    "solved",
+    "generation limit",
+    "env-step budget",
+    "interrupted",
+)
 
 
 class Reporter:
@@ -49,8 +54,12 @@ class Outcome:
     seconds: float
     champion_fitness: float
     eval_return: float | None
-    solved: bool
     reason: str
+
+    @property
+    def solved(self) -> bool:
+        """Whether the held-out return reached the target."""
+        return self.reason == SOLVED
 
 
 class Session:
@@ -62,6 +71,7 @@ class Session:
         run_dir: Path,
         evaluator: Evaluator,
         reporters: tuple[Reporter, ...] = (),
+        stop: GracefulStop | None = None,
     ) -> None:
         if config.run.target is None:
             raise ValueError("resolve the config (config.resolve) before running it")
@@ -70,142 +80,174 @@ class Session:
         self.run_dir = run_dir
         self.evaluator = evaluator
         self.reporters = reporters
+        self.stop = stop
         cls = ALGORITHMS[config.run.algorithm]
         n_params = evaluator.layout.n_params
         self.algorithm = cls(
             config.algorithm, n_params, seeding.algorithm_generator(config.run.seed)
         )
-        self.champion: np.ndarray | None = None
-        self.champion_fitness = -math.inf
-        self.champion_evaluated = False
+        self.progress = Progress()
+
+    def resume(self) -> None:
+        """Continue from the newest intact checkpoint (the history beyond it is dropped)."""
+        self.progress = checkpoint.restore_latest(self.run_dir, self.algorithm)
+        if self.progress.finished == GENERATION_LIMIT:
+            self.progress.finished = ""  # the limit may have been raised: the loop re-checks it
+        history.truncate(self.run_dir / "history.csv", self.progress.generation)
+        if self.progress.champion is not None:
+            self._save_champion(self.progress.generation - 1, None)
+        log.info("resumed into generation %d", self.progress.generation)
 
     def heldout_return(self, generation: int) -> float:
         """Mean greedy return of the champion on fresh episodes that never serve training."""
-        assert self.champion is not None
+        assert self.progress.champion is not None
         run = self.config.run
         seeds = seeding.heldout_episode_seeds(run.seed, generation, run.eval_episodes)
-        return float(self.evaluator.evaluate(self.champion[None], seeds).fitness[0])
+        return float(self.evaluator.evaluate(self.progress.champion[None], seeds).fitness[0])
 
     def _update_champion(self, candidates: np.ndarray, fitness: np.ndarray) -> bool:
         best = int(ranking(fitness)[0])
-        if np.isnan(fitness[best]) or fitness[best] < self.champion_fitness:
+        p = self.progress
+        if np.isnan(fitness[best]) or fitness[best] < p.champion_fitness:
             return False
-        self.champion = candidates[best].copy()
-        self.champion_fitness = float(fitness[best])
-        self.champion_evaluated = False
+        p.champion, p.champion_fitness = candidates[best].copy(), float(fitness[best])
+        p.champion_evaluated = False
         return True
 
+    def _generation(self, generation: int, started: float, seconds_before: float) -> Row:
+        """Evaluate one generation, update the algorithm and the champion, return its row."""
+        run, p = self.config.run, self.progress
+        candidates = self.algorithm.ask()
+        seeds = seeding.training_episode_seeds(
+            run.seed, generation, self.config.evaluation.episodes
+        )
+        key = seeding.sampling_key(run.seed, generation) if self.config.policy.stochastic else None
+        result = self.evaluator.evaluate(candidates, seeds, key)
+        for index, reason in sorted(result.reasons.items()):
+            log.warning(
+                "generation %d: individual %d failed on %s: %s",
+                generation,
+                index,
+                self.config.env.id,
+                reason,
+            )
+        self.algorithm.tell(result.fitness)
+        p.env_steps += result.env_steps
+        p.evaluations += len(candidates)
+        changed = self._update_champion(candidates, result.fitness)
+        reached = p.champion_fitness >= self.target and not p.champion_evaluated
+        periodic = run.eval_every > 0 and (generation + 1) % run.eval_every == 0
+        eval_now = p.champion is not None and (reached or periodic)
+        eval_return = self.heldout_return(generation) if eval_now else None
+        p.champion_evaluated = p.champion_evaluated or eval_now
+        if changed or eval_now:
+            self._save_champion(generation, eval_return)
+        p.generation = generation + 1
+        p.seconds = round(seconds_before + time.perf_counter() - started, 3)
+        if eval_return is not None and eval_return >= self.target:
+            p.finished = SOLVED
+        elif generation + 1 >= run.generations:
+            p.finished = GENERATION_LIMIT
+        elif 0 < run.max_env_steps <= p.env_steps:
+            p.finished = STEP_BUDGET
+        return Row(
+            generation=generation,
+            env_steps=p.env_steps,
+            evaluations=p.evaluations,
+            seconds=p.seconds,
+            failed=int(result.failed.sum()),
+            eval_return=eval_return,
+            **statistics(result.fitness),
+        )
+
     def run(self) -> Outcome:
-        """Run generations until the target, the step budget or the generation limit."""
-        run, env_id = self.config.run, self.config.env.id
-        episodes = self.config.evaluation.episodes
-        stochastic = self.config.policy.stochastic
-        history = HistoryWriter(self.run_dir / "history.csv")
-        start = time.perf_counter()
-        env_steps = evaluations = 0
+        """Run generations until the target, the step budget, the generation limit or a signal."""
+        run, p = self.config.run, self.progress
+        writer = HistoryWriter(self.run_dir / "history.csv")
+        started, seconds_before = time.perf_counter(), p.seconds
         eval_return: float | None = None
         try:
-            for generation in range(run.generations):
-                candidates = self.algorithm.ask()
-                seeds = seeding.training_episode_seeds(run.seed, generation, episodes)
-                key = seeding.sampling_key(run.seed, generation) if stochastic else None
-                result = self.evaluator.evaluate(candidates, seeds, key)
-                for index, reason in sorted(result.reasons.items()):
-                    log.warning(
-                        "generation %d: individual %d failed on %s: %s",
-                        generation,
-                        index,
-                        env_id,
-                        reason,
-                    )
-                self.algorithm.tell(result.fitness)
-                env_steps += result.env_steps
-                evaluations += len(candidates)
-                changed = self._update_champion(candidates, result.fitness)
-                last = generation + 1 >= run.generations or 0 < run.max_env_steps <= env_steps
-                reached = self.champion_fitness >= self.target and not self.champion_evaluated
-                periodic = run.eval_every > 0 and (generation + 1) % run.eval_every == 0
-                eval_now = self.champion is not None and (reached or periodic or last)
-                eval_return = self.heldout_return(generation) if eval_now else None
-                if eval_now:
-                    self.champion_evaluated = True
-                if changed or eval_now:
-                    self._save_champion(generation, eval_return)
-                row = Row(
-                    generation=generation,
-                    env_steps=env_steps,
-                    evaluations=evaluations,
-                    seconds=round(time.perf_counter() - start, 3),
-                    failed=int(result.failed.sum()),
-                    eval_return=eval_return,
-                    **statistics(result.fitness),
-                )
-                history.append(row)
+            if p.generation == 0 and not checkpoint.saved(self.run_dir):
+                self._checkpoint(writer)
+            while not p.finished and p.generation < run.generations:
+                row = self._generation(p.generation, started, seconds_before)
+                writer.append(row)
+                eval_return = row.eval_return
+                interrupted = self.stop is not None and self.stop.requested
+                if p.finished or interrupted or p.generation % run.checkpoint_every == 0:
+                    self._checkpoint(writer)
                 for reporter in self.reporters:
                     reporter.end_generation(row)
-                solved = eval_return is not None and eval_return >= self.target
-                if solved:
+                if p.finished == SOLVED:
                     for reporter in self.reporters:
                         reporter.found_solution(row)
-                if solved or last:
-                    reason = (
-                        "solved"
-                        if solved
-                        else (
-                            "generation limit"
-                            if generation + 1 >= run.generations
-                            else "env-step budget"
-                        )
-                    )
-                    log.info("stopped after generation %d: %s", generation, reason)
-                    return Outcome(
-                        generation + 1,
-                        env_steps,
-                        row.seconds,
-                        self.champion_fitness,
-                        eval_return,
-                        solved,
-                        reason,
-                    )
-            raise AssertionError("unreachable: the last generation always stops the loop")
+                if interrupted and not p.finished:
+                    log.info("interrupted after generation %d", row.generation)
+                    return self._outcome(eval_return, INTERRUPTED)
+            log.info("stopped at generation %d: %s", p.generation, p.finished or GENERATION_LIMIT)
+            return self._outcome(eval_return, p.finished or GENERATION_LIMIT)
         finally:
-            history.close()
+            writer.close()
+
+    def _outcome(self, eval_return: float | None, reason: str) -> Outcome:
+        p = self.progress
+        return Outcome(
+            p.generation, p.env_steps, p.seconds, p.champion_fitness, eval_return, reason
+        )
+
+    def _checkpoint(self, writer: HistoryWriter) -> None:
+        writer.sync()
+        path = checkpoint.save(
+            self.run_dir, self.progress, self.algorithm, self.config.run.keep_checkpoints
+        )
+        log.debug("checkpoint %s", path.name)
 
     def _save_champion(self, generation: int, eval_return: float | None) -> None:
-        assert self.champion is not None
+        p = self.progress
+        assert p.champion is not None
         meta = {
             "generation": generation,
-            "fitness": self.champion_fitness,
+            "fitness": p.champion_fitness,
             "eval_return": eval_return,
             "env": self.config.env.id,
             "algorithm": self.config.run.algorithm,
         }
-        store.save_champion(self.run_dir, self.champion, meta)
+        store.save_champion(self.run_dir, p.champion, meta)
 
 
 def execute(
-    cfg: Config, info: EnvInfo, run_dir: Path, reporters: tuple[Reporter, ...] = ()
+    cfg: Config,
+    info: EnvInfo,
+    run_dir: Path,
+    reporters: tuple[Reporter, ...] = (),
+    stop: GracefulStop | None = None,
+    resume: bool = False,
 ) -> Outcome:
-    """Run a resolved config in a new run directory: config.toml, the log, the pool, the session."""
+    """Run (or resume) a resolved config in its run directory: config, log, pool and session."""
     store.atomic_write(run_dir / rundir.CONFIG_FILE, config.dumps(cfg).encode())
     with logs.run_log(run_dir) as logger:
         logger.info(
-            "evolve %s: run %s of %s with %s",
+            "evolve %s: %s %s of %s with %s",
             __version__,
+            "resume" if resume else "run",
             run_dir.name,
             cfg.env.id,
             cfg.run.algorithm,
         )
-        setup = Setup.from_config(cfg, info)
         ev = cfg.evaluation
         try:
+            setup = Setup.from_config(cfg, info)
             with Evaluator(setup, ev.backend, ev.workers, ev.chunks_per_worker) as evaluator:
-                return Session(cfg, run_dir, evaluator, reporters).run()
+                if stop is not None:
+                    stop.on_emergency(evaluator.kill)
+                session = Session(cfg, run_dir, evaluator, reporters, stop)
+                if resume:
+                    session.resume()
+                return session.run()
         except EnvFault as fault:
             logger.error("%s\n%s", fault, fault.traceback_text)
             raise
-        except (KeyboardInterrupt, Terminated):
-            logger.info("interrupted: workers stopped")
+        except UsageError:
             raise
         except Exception:
             logger.error("unexpected failure\n%s", traceback.format_exc())

@@ -1,9 +1,14 @@
-"""Files of a run directory, written atomically and read back without unpickling anything.
+"""Saved state on disk: one file per record, written atomically, read back without unpickling.
 
-Arrays go in `.npz` files read with `allow_pickle=False`; their metadata, including a SHA-256 of the
-`.npz` bytes and a format version, goes in a JSON file beside them. Every write goes to a temp file
-in the same directory, is fsynced, moved into place with `os.replace`, and the directory is fsynced,
-so a crash at any instant leaves either the old file or the new one.
+A record file is one line of JSON metadata, a newline, then an `.npz` archive of arrays. The JSON
+holds `format` ("evolve"), `format_version`, `kind` ("champion", "checkpoint"), `sha256` and the
+record's own fields.
+
+The SHA-256 covers the canonical JSON of the metadata (without the checksum) and the npz bytes, so
+a truncated, altered or empty file is detected. Arrays are read with `allow_pickle=False`, and the
+metadata with `json`: a planted file can never execute code. Every write goes to a temp file in the
+same directory, is fsynced, moved into place with `os.replace`, and the directory is fsynced, so a
+crash at any instant leaves either the old file or the new one.
 """
 
 import hashlib
@@ -18,8 +23,12 @@ import numpy as np
 
 from evolve.errors import UsageError
 
-CHAMPION = "champion"
 FORMAT_VERSION = 1
+CHAMPION_FILE = "champion.evolve"
+
+
+class CorruptFile(UsageError):
+    """A record file that is missing, truncated, altered or not ours."""
 
 
 def atomic_write(path: Path, data: bytes) -> None:
@@ -35,6 +44,11 @@ def atomic_write(path: Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    fsync_directory(directory)
+
+
+def fsync_directory(directory: Path) -> None:
+    """Make a directory's entries (new, replaced or removed files) durable."""
     dir_fd = os.open(directory, os.O_RDONLY)
     try:
         os.fsync(dir_fd)
@@ -42,51 +56,69 @@ def atomic_write(path: Path, data: bytes) -> None:
         os.close(dir_fd)
 
 
-def save_arrays(
-    directory: Path, stem: str, arrays: dict[str, np.ndarray], meta: dict[str, Any]
-) -> None:
-    """Write `stem.npz` then `stem.json` (which carries the npz checksum and the format version)."""
+def _canonical(meta: dict[str, Any]) -> bytes:
+    return json.dumps(meta, sort_keys=True, separators=(",", ":")).encode()
+
+
+def encode(kind: str, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> bytes:
+    """The bytes of a record file."""
     buffer = io.BytesIO()
     np.savez(buffer, **arrays)  # type: ignore[arg-type]
-    data = buffer.getvalue()
-    atomic_write(directory / f"{stem}.npz", data)
-    record = {"format_version": FORMAT_VERSION, "sha256": hashlib.sha256(data).hexdigest(), **meta}
-    atomic_write(directory / f"{stem}.json", (json.dumps(record, indent=2) + "\n").encode())
+    payload = buffer.getvalue()
+    header = {"format": "evolve", "format_version": FORMAT_VERSION, "kind": kind, **meta}
+    digest = hashlib.sha256(_canonical(header) + b"\n" + payload).hexdigest()
+    return _canonical({**header, "sha256": digest}) + b"\n" + payload
 
 
-def load_arrays(directory: Path, stem: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Read and verify what `save_arrays` wrote; raises `UsageError` naming the bad file."""
-    meta_path, npz_path = directory / f"{stem}.json", directory / f"{stem}.npz"
+def save(path: Path, kind: str, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+    """Write a record file atomically."""
+    atomic_write(path, encode(kind, arrays, meta))
+
+
+def load(path: Path, kind: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read and verify a record file; raises `CorruptFile` naming the file and the problem."""
     try:
-        meta = json.loads(meta_path.read_text())
-        data = npz_path.read_bytes()
+        data = path.read_bytes()
     except FileNotFoundError as exc:
-        raise UsageError(f"{exc.filename}: missing") from exc
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UsageError(f"{meta_path}: unreadable: {exc}") from exc
-    if not isinstance(meta, dict) or meta.get("format_version") != FORMAT_VERSION:
-        raise UsageError(f"{meta_path}: not an evolve file of format version {FORMAT_VERSION}")
-    if hashlib.sha256(data).hexdigest() != meta.get("sha256"):
-        raise UsageError(f"{npz_path}: checksum mismatch (truncated or altered)")
+        raise CorruptFile(f"{path}: missing") from exc
+    except OSError as exc:
+        raise CorruptFile(f"{path}: unreadable: {exc.strerror}") from exc
+    line, newline, payload = data.partition(b"\n")
     try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+        header = json.loads(line) if newline else None
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        header = None
+    if not isinstance(header, dict) or header.get("format") != "evolve":
+        raise CorruptFile(f"{path}: not an evolve file (empty, truncated or foreign)")
+    if header.get("format_version") != FORMAT_VERSION or header.get("kind") != kind:
+        raise CorruptFile(
+            f"{path}: expected a {kind} of format version {FORMAT_VERSION}, found "
+            f"{header.get('kind')} version {header.get('format_version')}"
+        )
+    digest = header.pop("sha256", None)
+    if hashlib.sha256(_canonical(header) + b"\n" + payload).hexdigest() != digest:
+        raise CorruptFile(f"{path}: checksum mismatch (truncated or altered)")
+    try:
+        with np.load(io.BytesIO(payload), allow_pickle=False) as npz:
             arrays = {name: npz[name] for name in npz.files}
     except (ValueError, OSError) as exc:
-        raise UsageError(f"{npz_path}: unreadable: {exc}") from exc
-    return arrays, meta
+        raise CorruptFile(f"{path}: unreadable arrays: {exc}") from exc
+    return arrays, header
 
 
 def save_champion(run_dir: Path, params: np.ndarray, meta: dict[str, Any]) -> None:
     """Save the champion's parameter vector with its metadata (generation, fitness, ...)."""
-    save_arrays(run_dir, CHAMPION, {"params": np.asarray(params, dtype=np.float32)}, meta)
+    arrays = {"params": np.asarray(params, dtype=np.float32)}
+    save(run_dir / CHAMPION_FILE, "champion", arrays, meta)
 
 
 def load_champion(run_dir: Path, n_params: int) -> tuple[np.ndarray, dict[str, Any]]:
     """The champion's parameters, checked against the policy's size."""
-    arrays, meta = load_arrays(run_dir, CHAMPION)
+    path = run_dir / CHAMPION_FILE
+    if not path.exists():
+        raise UsageError(f"run {run_dir.name} has no champion yet ({path} missing)")
+    arrays, meta = load(path, "champion")
     params = arrays.get("params")
     if params is None or params.dtype != np.float32 or params.shape != (n_params,):
-        raise UsageError(
-            f"{run_dir / (CHAMPION + '.npz')}: not a champion of {n_params} parameters"
-        )
+        raise CorruptFile(f"{path}: not a champion of {n_params} parameters")
     return params, meta

@@ -11,7 +11,18 @@ from pathlib import Path
 import pytest
 from conftest import TESTS, run_cli
 
-TINY = ["--generations", "2", "--pop-size", "10", "--episodes", "2", "--set", "run.eval_episodes=3"]
+TINY = [
+    "--generations",
+    "2",
+    "--pop-size",
+    "10",
+    "--episodes",
+    "2",
+    "--set",
+    "run.eval_episodes=3",
+    "--set",
+    "run.eval_every=2",
+]
 
 
 def one_line_error(result, code=2):
@@ -25,7 +36,7 @@ def test_run_then_evaluate(tmp_path):
     result = run_cli("run", *TINY, "--workers", "2", "--name", "tiny", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     run_dir = tmp_path / "populations" / "tiny"
-    assert {"config.toml", "history.csv", "run.log", "champion.npz", "champion.json"} <= {
+    assert {"config.toml", "history.csv", "run.log", "champion.evolve"} <= {
         p.name for p in run_dir.iterdir()
     }
     header, *rows = (run_dir / "history.csv").read_text().splitlines()
@@ -33,9 +44,7 @@ def test_run_then_evaluate(tmp_path):
         header
         == "generation,env_steps,evaluations,seconds,best,mean,median,std,min,failed,eval_return"
     )
-    assert (
-        len(rows) == 2 and rows[-1].split(",")[-1] != ""
-    )  # held-out return on the last generation
+    assert len(rows) == 2 and rows[-1].split(",")[-1] != ""  # eval_every = 2
     assert "ForkProcess" in (run_dir / "run.log").read_text()  # worker records reach the log
     config_text = (run_dir / "config.toml").read_text()
     assert "pop_size = 10" in config_text and "target = 475.0" in config_text

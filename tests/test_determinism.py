@@ -22,7 +22,7 @@ def run(tmp_path, name, *assignments):
     cfg, info = config.resolve(config.build(sources), sources)
     run_dir = rundir.create(tmp_path, name, name)
     execute(cfg, info, run_dir)
-    return history_without_seconds(run_dir), (run_dir / "champion.npz").read_bytes()
+    return history_without_seconds(run_dir), (run_dir / "champion.evolve").read_bytes()
 
 
 CASES = {

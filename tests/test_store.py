@@ -1,5 +1,4 @@
 import io
-import json
 import os
 
 import numpy as np
@@ -9,49 +8,56 @@ from evolve import store
 from evolve.errors import UsageError
 
 
+def test_record_round_trip(tmp_path):
+    arrays = {"a": np.arange(5, dtype=np.float32), "b": np.eye(3)}
+    store.save(tmp_path / "r.evolve", "thing", arrays, {"n": 3, "big": 2**100, "none": None})
+    loaded, meta = store.load(tmp_path / "r.evolve", "thing")
+    assert all(
+        np.array_equal(loaded[k], v) and loaded[k].dtype == v.dtype for k, v in arrays.items()
+    )
+    assert meta["n"] == 3 and meta["big"] == 2**100 and meta["none"] is None
+    assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
+
+
 def test_champion_round_trip(tmp_path):
     params = np.random.default_rng(0).normal(size=17).astype(np.float32)
     store.save_champion(tmp_path, params, {"generation": 3, "fitness": 12.5})
     loaded, meta = store.load_champion(tmp_path, 17)
     assert np.array_equal(loaded, params) and loaded.dtype == np.float32
     assert meta["generation"] == 3 and meta["format_version"] == store.FORMAT_VERSION
-    assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]
+    with pytest.raises(UsageError, match="not a champion of 5 parameters"):
+        store.load_champion(tmp_path, 5)
+
+
+def flip_byte(data: bytes, index: int) -> bytes:
+    changed = bytearray(data)
+    changed[index] ^= 0x01
+    return bytes(changed)
 
 
 @pytest.mark.parametrize(
     "damage, message",
     [
-        (
-            lambda d: (d / "champion.npz").write_bytes((d / "champion.npz").read_bytes()[:40]),
-            "checksum",
-        ),
-        (lambda d: (d / "champion.npz").write_bytes(b""), "checksum"),
-        (lambda d: (d / "champion.npz").unlink(), "missing"),
-        (lambda d: (d / "champion.json").write_text("{not json"), "unreadable"),
-        (lambda d: (d / "champion.json").write_text('{"format_version": 99}'), "format version"),
+        (lambda d: d[: len(d) // 2], "checksum mismatch"),
+        (lambda d: d[:20], "not an evolve file"),
+        (lambda d: b"", "not an evolve file"),
+        (lambda d: flip_byte(d, len(d) - 30), "checksum mismatch"),
+        (lambda d: d.replace(b'"generation":3', b'"generation":4'), "checksum mismatch"),
+        (lambda d: d.replace(b'"kind":"champion"', b'"kind":"checkpoint"'), "expected a champion"),
     ],
 )
 def test_damaged_files_are_named(tmp_path, damage, message):
-    store.save_champion(tmp_path, np.zeros(4, dtype=np.float32), {})
-    damage(tmp_path)
-    with pytest.raises(UsageError, match=message) as info:
+    store.save_champion(tmp_path, np.zeros(4, dtype=np.float32), {"generation": 3})
+    path = tmp_path / store.CHAMPION_FILE
+    path.write_bytes(damage(path.read_bytes()))
+    with pytest.raises(store.CorruptFile, match=message) as info:
         store.load_champion(tmp_path, 4)
-    assert "champion" in str(info.value)
+    assert str(path) in str(info.value)
 
 
-def test_altered_bytes_fail_the_checksum(tmp_path):
-    store.save_champion(tmp_path, np.zeros(4, dtype=np.float32), {})
-    data = bytearray((tmp_path / "champion.npz").read_bytes())
-    data[-30] ^= 0xFF
-    (tmp_path / "champion.npz").write_bytes(bytes(data))
-    with pytest.raises(UsageError, match="champion.npz: checksum mismatch"):
-        store.load_champion(tmp_path, 4)
-
-
-def test_wrong_size_champion_is_refused(tmp_path):
-    store.save_champion(tmp_path, np.zeros(4, dtype=np.float32), {})
-    with pytest.raises(UsageError, match="not a champion of 5 parameters"):
-        store.load_champion(tmp_path, 5)
+def test_missing_file_is_named(tmp_path):
+    with pytest.raises(store.CorruptFile, match="x.evolve: missing"):
+        store.load(tmp_path / "x.evolve", "checkpoint")
 
 
 class Marker:
@@ -62,17 +68,36 @@ class Marker:
 MARKER = "/tmp/evolve-pickle-marker"
 
 
-def test_a_planted_pickle_is_never_executed(tmp_path):
-    if os.path.exists(MARKER):
-        os.unlink(MARKER)
+def planted_files():
+    """Files that would run code if anything unpickled them."""
+    import pickle  # the test plants a pickle; evolve itself never imports pickle
+
     buffer = io.BytesIO()
     np.savez(buffer, params=np.array([Marker()], dtype=object))
-    data = buffer.getvalue()
-    (tmp_path / "champion.npz").write_bytes(data)
+    npz = buffer.getvalue()
+    raw = pickle.dumps(Marker())
+    honest = store.encode("champion", {"params": np.zeros(1, dtype=np.float32)}, {})
+    header = honest.split(b"\n", 1)[0]
     import hashlib
+    import json
 
-    meta = {"format_version": store.FORMAT_VERSION, "sha256": hashlib.sha256(data).hexdigest()}
-    (tmp_path / "champion.json").write_text(json.dumps(meta))
-    with pytest.raises(UsageError, match="unreadable"):
+    meta = json.loads(header)
+    meta.pop("sha256")
+    canonical = json.dumps(meta, sort_keys=True, separators=(",", ":")).encode()
+    meta["sha256"] = hashlib.sha256(canonical + b"\n" + npz).hexdigest()
+    valid_header_object_array = json.dumps(meta, sort_keys=True, separators=(",", ":")).encode()
+    return {
+        "raw pickle": raw,
+        "npz with a pickled object member": npz,
+        "right checksum, object array": valid_header_object_array + b"\n" + npz,
+    }
+
+
+@pytest.mark.parametrize("name", sorted(planted_files()))
+def test_a_planted_pickle_is_never_executed(tmp_path, name):
+    if os.path.exists(MARKER):
+        os.unlink(MARKER)
+    (tmp_path / store.CHAMPION_FILE).write_bytes(planted_files()[name])
+    with pytest.raises(store.CorruptFile):
         store.load_champion(tmp_path, 1)
     assert not os.path.exists(MARKER)

@@ -29,6 +29,14 @@ class Algorithm(ABC):
     def tell(self, fitness: np.ndarray) -> None:
         """Learn from the candidates' fitness `(P,)`; NaN marks a failed candidate."""
 
+    def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Everything the next `ask` depends on: arrays, and JSON-able metadata (the RNG state)."""
+        return {}, {"rng": self.rng.bit_generator.state}
+
+    def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+        """Return to a saved `state()`."""
+        self.rng.bit_generator.state = meta["rng"]
+
 
 def ranking(fitness: np.ndarray) -> np.ndarray:
     """Indices from best to worst; failed (NaN) candidates last, ties broken by index.

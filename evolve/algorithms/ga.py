@@ -6,6 +6,7 @@ optional uniform crossover and Gaussian mutation. Failed candidates rank below e
 """
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -50,6 +51,16 @@ class GeneticAlgorithm(Algorithm):
         super().__init__(settings, n_params, rng)
         shape = (settings.pop_size, n_params)
         self.population = (settings.init_std * rng.standard_normal(shape)).astype(np.float32)
+
+    def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """The population and the RNG state."""
+        arrays, meta = super().state()
+        return {**arrays, "population": self.population}, meta
+
+    def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+        """Return to a saved population and RNG state."""
+        super().restore(arrays, meta)
+        self.population = arrays["population"].astype(np.float32)
 
     def ask(self) -> np.ndarray:
         """The current population."""

@@ -1,0 +1,131 @@
+"""Checkpoints: everything the next generation needs, one verified file each.
+
+The checkpoint rule: `checkpoints/gen-000010.evolve` is written at the end of generation 9, after
+its history row, and resumes into generation 10. `gen-000000` is the initial state, written before
+generation 0 runs. A checkpoint is written every `run.checkpoint_every` generations, at the end of a
+run and when a run is interrupted; the newest `run.keep_checkpoints` are kept.
+
+A checkpoint holds the algorithm's state (its arrays and its RNG state), the champion, the cumulative
+counters (env steps, evaluations, seconds) and the history position (= its generation: the rows of
+`history.csv` beyond it are dropped on resume and computed again, identically).
+"""
+
+import logging
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evolve import store
+from evolve.algorithms.base import Algorithm
+from evolve.errors import UsageError
+
+log = logging.getLogger("evolve.checkpoint")
+
+DIRECTORY = "checkpoints"
+_NAME = re.compile(r"^gen-(\d{6,})\.evolve$")
+
+
+@dataclass
+class Progress:
+    """The session's counters and champion at the start of generation `generation`."""
+
+    generation: int = 0
+    env_steps: int = 0
+    evaluations: int = 0
+    seconds: float = 0.0
+    champion: np.ndarray | None = None
+    champion_fitness: float = -math.inf
+    champion_evaluated: bool = False
+    finished: str = ""  # why the run stopped ("solved", ...); empty while it can go on
+
+
+def path_for(run_dir: Path, generation: int) -> Path:
+    """Where the checkpoint that resumes into `generation` lives."""
+    return run_dir / DIRECTORY / f"gen-{generation:06d}.evolve"
+
+
+def save(run_dir: Path, progress: Progress, algorithm: Algorithm, keep: int) -> Path:
+    """Write the checkpoint of `progress` and `algorithm`, then drop all but the newest `keep`."""
+    arrays, algo_meta = algorithm.state()
+    all_arrays = {f"algorithm.{k}": v for k, v in arrays.items()}
+    if progress.champion is not None:
+        all_arrays["champion"] = progress.champion
+    meta: dict[str, Any] = {
+        "generation": progress.generation,
+        "env_steps": progress.env_steps,
+        "evaluations": progress.evaluations,
+        "seconds": progress.seconds,
+        "champion_fitness": None if progress.champion is None else progress.champion_fitness,
+        "champion_evaluated": progress.champion_evaluated,
+        "finished": progress.finished,
+        "algorithm": algorithm.name,
+        "algorithm_state": algo_meta,
+    }
+    path = path_for(run_dir, progress.generation)
+    path.parent.mkdir(exist_ok=True)
+    store.save(path, "checkpoint", all_arrays, meta)
+    for old in saved(run_dir)[keep:]:
+        old.unlink(missing_ok=True)
+    return path
+
+
+def saved(run_dir: Path) -> list[Path]:
+    """Checkpoint files of a run, newest first."""
+    folder = run_dir / DIRECTORY
+    if not folder.is_dir():
+        return []
+    found = [(int(m.group(1)), p) for p in folder.iterdir() if (m := _NAME.match(p.name))]
+    return [p for _, p in sorted(found, reverse=True)]
+
+
+def _read(path: Path, algorithm: Algorithm) -> Progress:
+    arrays, meta = store.load(path, "checkpoint")
+    try:
+        if meta["algorithm"] != algorithm.name:
+            raise store.CorruptFile(
+                f"{path}: a checkpoint of {meta['algorithm']}, not {algorithm.name}"
+            )
+        champion = arrays.get("champion")
+        if champion is not None and champion.shape != (algorithm.n_params,):
+            raise store.CorruptFile(f"{path}: champion has {champion.size} parameters")
+        algo_arrays = {
+            k.removeprefix("algorithm."): v for k, v in arrays.items() if k.startswith("algorithm.")
+        }
+        algorithm.restore(algo_arrays, meta["algorithm_state"])
+        fitness = meta["champion_fitness"]
+        return Progress(
+            generation=int(meta["generation"]),
+            env_steps=int(meta["env_steps"]),
+            evaluations=int(meta["evaluations"]),
+            seconds=float(meta["seconds"]),
+            champion=champion,
+            champion_fitness=-math.inf if fitness is None else float(fitness),
+            champion_evaluated=bool(meta["champion_evaluated"]),
+            finished=str(meta["finished"]),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise store.CorruptFile(
+            f"{path}: incomplete checkpoint ({type(exc).__name__}: {exc})"
+        ) from exc
+
+
+def restore_latest(run_dir: Path, algorithm: Algorithm) -> Progress:
+    """Restore `algorithm` from the newest intact checkpoint and return its progress.
+
+    Broken checkpoints are named in a warning and skipped; with none intact, `UsageError`.
+    """
+    for path in saved(run_dir):
+        try:
+            progress = _read(path, algorithm)
+        except store.CorruptFile as exc:
+            log.warning("skipping checkpoint %s", exc)
+            continue
+        if progress.generation != int(_NAME.match(path.name).group(1)):  # type: ignore[union-attr]
+            log.warning("skipping checkpoint %s: its generation does not match its name", path)
+            continue
+        return progress
+    raise UsageError(f"run {run_dir.name}: no intact checkpoint in {run_dir / DIRECTORY}")

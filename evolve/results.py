@@ -1,0 +1,142 @@
+"""Using saved runs in your own code: config, history and champion of a run directory.
+
+>>> import evolve
+>>> run = evolve.load_run("populations/NAME")       # doctest: +SKIP
+>>> policy = run.champion()                         # doctest: +SKIP
+>>> action = policy(observation)                    # doctest: +SKIP
+>>> run.history["best"]                             # doctest: +SKIP
+"""
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evolve import config, history, rundir, store
+from evolve.config import Config
+from evolve.envs import EnvInfo
+from evolve.errors import UsageError
+from evolve.evaluation import Setup
+from evolve.policy import MLPActor
+
+
+class Policy:
+    """A saved champion as a function of observations (greedy actions)."""
+
+    def __init__(self, setup: Setup, params: np.ndarray) -> None:
+        self.params = params
+        self._actor = MLPActor(setup.layout(), params[None])
+        self._obs_dim = setup.info.obs_dim
+
+    def __call__(self, observation: Any) -> Any:
+        """The action for one observation `(obs_dim,)`, or actions for a batch `(n, obs_dim)`."""
+        obs = np.asarray(observation, dtype=np.float32)
+        if obs.shape[-1:] != (self._obs_dim,) or obs.ndim > 2:
+            raise ValueError(
+                f"expected observations shaped ({self._obs_dim},) or (n, {self._obs_dim})"
+            )
+        actions, _ = self._actor.act(obs.reshape(1, -1, self._obs_dim), 0)
+        batch = actions[0]
+        if obs.ndim == 1:
+            single = batch[0]
+            return int(single) if single.ndim == 0 else single
+        return batch
+
+
+@dataclass
+class Run:
+    """A run directory, read back.
+
+    Attributes:
+        path: the run directory.
+        config: its resolved configuration.
+        env: its environment's description.
+        history: column name -> float64 array, one value per generation (NaN where empty).
+    """
+
+    path: Path
+    config: Config
+    env: EnvInfo
+    history: dict[str, np.ndarray]
+
+    def champion(self) -> Policy:
+        """The best individual so far, as a policy callable on observations."""
+        setup = Setup.from_config(self.config, self.env)
+        params, _ = store.load_champion(self.path, setup.layout().n_params)
+        return Policy(setup, params)
+
+
+def _float(cell: str) -> float:
+    try:
+        return float(cell) if cell else math.nan
+    except ValueError:
+        return math.nan
+
+
+def read_history(run_dir: Path) -> dict[str, np.ndarray]:
+    """`history.csv` as columns of floats (empty if the run has no row yet)."""
+    path = run_dir / "history.csv"
+    rows = history.read(path) if path.exists() else []
+    columns = list(rows[0]) if rows else list(history.COLUMNS)
+    return {c: np.array([_float(r.get(c) or "") for r in rows], dtype=np.float64) for c in columns}
+
+
+def load_run(path: str | Path) -> Run:
+    """Read a run directory (`populations/NAME`); raises `UsageError` if it is not one."""
+    run_dir = Path(path)
+    cfg_path = run_dir / rundir.CONFIG_FILE
+    if not cfg_path.is_file():
+        raise UsageError(f"{run_dir}: not a run directory (no {rundir.CONFIG_FILE})")
+    cfg, info = config.resolve(config.load_file(cfg_path))
+    return Run(run_dir, cfg, info, read_history(run_dir))
+
+
+@dataclass
+class Summary:
+    """One line of `evolve list`."""
+
+    name: str
+    env: str | None
+    algorithm: str | None
+    generation: int
+    best: float | None
+    solved: bool
+    last_change: str
+    problem: str | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        """The summary as JSON-able values."""
+        return dict(self.__dict__)
+
+
+def summarize(run_dir: Path) -> Summary:
+    """What `evolve list` shows of a run; never fails, a broken run gets a `problem`."""
+    mtime = max((p.stat().st_mtime for p in run_dir.iterdir()), default=run_dir.stat().st_mtime)
+    last_change = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(mtime))
+    try:
+        cfg = config.load_file(run_dir / rundir.CONFIG_FILE)
+        columns = read_history(run_dir)
+    except (UsageError, OSError, ValueError) as exc:
+        return Summary(run_dir.name, None, None, 0, None, False, last_change, str(exc))
+    best = columns["best"][~np.isnan(columns["best"])]
+    evals = columns["eval_return"][~np.isnan(columns["eval_return"])]
+    target = cfg.run.target if cfg.run.target is not None else math.inf
+    return Summary(
+        name=run_dir.name,
+        env=cfg.env.id,
+        algorithm=cfg.run.algorithm,
+        generation=len(columns["generation"]),
+        best=float(best.max()) if best.size else None,
+        solved=bool(evals.size and evals.max() >= target),
+        last_change=last_change,
+    )
+
+
+def list_runs(parent: Path) -> list[Summary]:
+    """Summaries of the run directories in a populations directory, by name."""
+    if not parent.is_dir():
+        raise UsageError(f"no populations directory {parent}")
+    return [summarize(d) for d in sorted(parent.iterdir()) if (d / rundir.CONFIG_FILE).is_file()]

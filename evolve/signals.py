@@ -1,0 +1,53 @@
+"""Graceful stop on the first Ctrl-C or SIGTERM, immediate exit on the second.
+
+The first signal only sets a flag: the session finishes the generation in flight, writes a
+checkpoint, stops its workers and exits 130 (SIGINT) or 143 (SIGTERM). A second signal runs the
+registered emergency callbacks (which kill the workers) and exits at once with the same code.
+"""
+
+import os
+import signal
+from collections.abc import Callable
+from types import FrameType
+
+
+class GracefulStop:
+    """Records the first stop signal; the second one exits immediately."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._emergency: list[Callable[[], None]] = []
+
+    @property
+    def requested(self) -> bool:
+        """Whether a stop signal has arrived."""
+        return self.signum is not None
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal number: 130 for SIGINT, 143 for SIGTERM."""
+        assert self.signum is not None
+        return 128 + self.signum
+
+    def on_emergency(self, callback: Callable[[], None]) -> None:
+        """Run `callback` before exiting on a second signal."""
+        self._emergency.append(callback)
+
+    def install(self) -> None:
+        """Handle SIGINT and SIGTERM in this (the main) process."""
+        signal.signal(signal.SIGINT, self._handle)
+        signal.signal(signal.SIGTERM, self._handle)
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        if self.signum is None:
+            self.signum = signum
+            name = signal.Signals(signum).name
+            os.write(
+                2,
+                f"evolve: {name}: finishing this generation, then a checkpoint "
+                "(again to stop at once)\n".encode(),
+            )
+            return
+        for callback in self._emergency:
+            callback()
+        os._exit(128 + self.signum)

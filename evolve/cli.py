@@ -13,7 +13,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from evolve import __version__, baselines, config, envs, results, rundir, seeding, store
+from evolve import __version__, baselines, config, envs, plot_cli, results, rundir, seeding, store
 from evolve.algorithms import ALGORITHMS
 from evolve.errors import EnvFault, UsageError
 from evolve.evaluation import Setup
@@ -90,6 +90,7 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Handler]]:
         "evaluate": _cmd_evaluate,
         "resume": _cmd_resume,
         "list": _cmd_list,
+        **plot_cli.add_commands(commands),
     }
     return parser, handlers
 

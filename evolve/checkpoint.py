@@ -39,7 +39,9 @@ class Progress:
     seconds: float = 0.0
     champion: np.ndarray | None = None
     champion_fitness: float = -math.inf
+    champion_generation: int = -1
     champion_evaluated: bool = False
+    champion_eval_return: float | None = None  # its latest held-out return
     finished: str = ""  # why the run stopped ("solved", ...); empty while it can go on
 
 
@@ -60,7 +62,9 @@ def save(run_dir: Path, progress: Progress, algorithm: Algorithm, keep: int) -> 
         "evaluations": progress.evaluations,
         "seconds": progress.seconds,
         "champion_fitness": None if progress.champion is None else progress.champion_fitness,
+        "champion_generation": progress.champion_generation,
         "champion_evaluated": progress.champion_evaluated,
+        "champion_eval_return": progress.champion_eval_return,
         "finished": progress.finished,
         "algorithm": algorithm.name,
         "algorithm_state": algo_meta,
@@ -104,7 +108,9 @@ def _read(path: Path, algorithm: Algorithm) -> Progress:
             seconds=float(meta["seconds"]),
             champion=champion,
             champion_fitness=-math.inf if fitness is None else float(fitness),
+            champion_generation=int(meta["champion_generation"]),
             champion_evaluated=bool(meta["champion_evaluated"]),
+            champion_eval_return=meta["champion_eval_return"],
             finished=str(meta["finished"]),
         )
     except (KeyError, TypeError, ValueError) as exc:

@@ -95,7 +95,7 @@ class Session:
             self.progress.finished = ""  # the limit may have been raised: the loop re-checks it
         history.truncate(self.run_dir / "history.csv", self.progress.generation)
         if self.progress.champion is not None:
-            self._save_champion(self.progress.generation - 1, None)
+            self._save_champion()
         log.info("resumed into generation %d", self.progress.generation)
 
     def heldout_return(self, generation: int) -> float:
@@ -105,13 +105,19 @@ class Session:
         seeds = seeding.heldout_episode_seeds(run.seed, generation, run.eval_episodes)
         return float(self.evaluator.evaluate(self.progress.champion[None], seeds).fitness[0])
 
-    def _update_champion(self, candidates: np.ndarray, fitness: np.ndarray) -> bool:
+    def _update_champion(
+        self, generation: int, candidates: np.ndarray, fitness: np.ndarray
+    ) -> bool:
         best = int(ranking(fitness)[0])
         p = self.progress
         if np.isnan(fitness[best]) or fitness[best] < p.champion_fitness:
             return False
         p.champion, p.champion_fitness = candidates[best].copy(), float(fitness[best])
-        p.champion_evaluated = False
+        p.champion_generation, p.champion_evaluated, p.champion_eval_return = (
+            generation,
+            False,
+            None,
+        )
         return True
 
     def _generation(self, generation: int, started: float, seconds_before: float) -> Row:
@@ -134,14 +140,15 @@ class Session:
         self.algorithm.tell(result.fitness)
         p.env_steps += result.env_steps
         p.evaluations += len(candidates)
-        changed = self._update_champion(candidates, result.fitness)
+        changed = self._update_champion(generation, candidates, result.fitness)
         reached = p.champion_fitness >= self.target and not p.champion_evaluated
         periodic = run.eval_every > 0 and (generation + 1) % run.eval_every == 0
         eval_now = p.champion is not None and (reached or periodic)
         eval_return = self.heldout_return(generation) if eval_now else None
-        p.champion_evaluated = p.champion_evaluated or eval_now
+        if eval_now:
+            p.champion_evaluated, p.champion_eval_return = True, eval_return
         if changed or eval_now:
-            self._save_champion(generation, eval_return)
+            self._save_champion()
         p.generation = generation + 1
         p.seconds = round(seconds_before + time.perf_counter() - started, 3)
         if eval_return is not None and eval_return >= self.target:
@@ -202,13 +209,13 @@ class Session:
         )
         log.debug("checkpoint %s", path.name)
 
-    def _save_champion(self, generation: int, eval_return: float | None) -> None:
+    def _save_champion(self) -> None:
         p = self.progress
         assert p.champion is not None
         meta = {
-            "generation": generation,
+            "generation": p.champion_generation,
             "fitness": p.champion_fitness,
-            "eval_return": eval_return,
+            "eval_return": p.champion_eval_return,
             "env": self.config.env.id,
             "algorithm": self.config.run.algorithm,
         }

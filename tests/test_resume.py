@@ -1,0 +1,289 @@
+"""Checkpoints and resume: interrupted, killed or corrupted runs finish identical to straight ones."""
+
+import csv
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import evolve
+from conftest import TESTS, run_cli
+from evolve import checkpoint, config, seeding
+from evolve.algorithms import ALGORITHMS
+from test_store import MARKER, planted_files
+
+RUN = [
+    "--generations",
+    "12",
+    "--pop-size",
+    "20",
+    "--episodes",
+    "2",
+    "--target",
+    "inf",
+    "--max-episode-steps",
+    "100",
+    "--checkpoint-every",
+    "2",
+    "--set",
+    "run.eval_every=3",
+    "--set",
+    "run.eval_episodes=3",
+]
+
+
+def outcome(run_dir):
+    """Everything of a run that must not depend on interruptions (all but `seconds`)."""
+    with open(run_dir / "history.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    seconds = rows[0].index("seconds")
+    table = [row[:seconds] + row[seconds + 1 :] for row in rows]
+    return table, (run_dir / "champion.evolve").read_bytes()
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    home = tmp_path_factory.mktemp("straight")
+    result = run_cli("run", *RUN, "--workers", "2", "--name", "straight", cwd=home)
+    assert result.returncode == 0, result.stderr
+    return outcome(home / "populations" / "straight")
+
+
+def test_half_then_resume_with_other_workers_equals_straight(tmp_path, straight):
+    first = run_cli(
+        "run", *RUN, "--generations", "6", "--workers", "1", "--name", "r", cwd=tmp_path
+    )
+    assert first.returncode == 0, first.stderr
+    run_dir = tmp_path / "populations" / "r"
+    assert len(outcome(run_dir)[0]) == 7
+    second = run_cli("resume", "r", "--generations", "12", "--workers", "3", cwd=tmp_path)
+    assert second.returncode == 0, second.stderr
+    assert outcome(run_dir) == straight
+    assert "generations = 12" in (run_dir / "config.toml").read_text()
+    again = run_cli("resume", "r", cwd=tmp_path)  # already at its target: nothing to do
+    assert again.returncode == 0 and "generation limit" in again.stdout
+    assert outcome(run_dir) == straight
+
+
+def start(tmp_path, *extra):
+    env = dict(os.environ, PYTHONPATH=str(TESTS))
+    return subprocess.Popen(
+        [sys.executable, "-m", "evolve", "run", *RUN, "--workers", "2", "--name", "k", *extra],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def rows_written(run_dir):
+    path = run_dir / "history.csv"
+    return len(path.read_text().splitlines()) - 1 if path.exists() else 0
+
+
+@pytest.mark.parametrize("rows", [0, 4, 9])
+def test_kill_9_at_any_moment_then_resume_equals_straight(tmp_path, straight, rows):
+    run_dir = tmp_path / "populations" / "k"
+    proc = start(tmp_path)
+    deadline = time.time() + 30
+    while (
+        rows_written(run_dir) < rows or not checkpoint.saved(run_dir)
+    ) and time.time() < deadline:
+        time.sleep(0.001)
+    time.sleep(random.Random(rows).random() * 0.05)  # somewhere inside the next generation
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    assert rows_written(run_dir) < 12, "the kill should land before the run ends"
+    resumed = run_cli("resume", "k", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert outcome(run_dir) == straight
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_writes_a_final_checkpoint_then_resume_equals_straight(
+    tmp_path, straight, sig, code
+):
+    run_dir = tmp_path / "populations" / "k"
+    proc = start(tmp_path)
+    deadline = time.time() + 30
+    while rows_written(run_dir) < 3 and time.time() < deadline:
+        time.sleep(0.01)
+    os.kill(proc.pid, sig)
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == code, stderr
+    assert "evolve resume k" in stderr
+    newest = checkpoint.saved(run_dir)[0]
+    assert newest == checkpoint.path_for(run_dir, rows_written(run_dir))  # the final checkpoint
+    resumed = run_cli("resume", "k", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert outcome(run_dir) == straight
+
+
+def damage_truncate(path):
+    path.write_bytes(path.read_bytes()[:100])
+
+
+def damage_flip(path):
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0x10
+    path.write_bytes(bytes(data))
+
+
+def damage_empty(path):
+    path.write_bytes(b"")
+
+
+def damage_pickle(path):
+    path.write_bytes(planted_files()["right checksum, object array"])
+
+
+@pytest.mark.parametrize(
+    "damage", [damage_truncate, damage_flip, damage_empty, damage_pickle, os.unlink]
+)
+def test_broken_newest_checkpoint_falls_back_with_a_warning(tmp_path, straight, damage):
+    if os.path.exists(MARKER):
+        os.unlink(MARKER)
+    first = run_cli("run", *RUN, "--generations", "6", "--name", "c", cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    run_dir = tmp_path / "populations" / "c"
+    newest = checkpoint.saved(run_dir)[0]
+    assert newest.name == "gen-000006.evolve"
+    damage(newest)
+    resumed = run_cli("resume", "c", "--generations", "12", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    if damage is not os.unlink:
+        assert "skipping checkpoint populations/c/checkpoints/gen-000006.evolve" in resumed.stderr
+    assert outcome(run_dir) == straight
+    assert not os.path.exists(MARKER)
+
+
+def test_no_intact_checkpoint_is_exit_2_naming_the_run(tmp_path):
+    first = run_cli("run", *RUN, "--generations", "4", "--name", "dead", cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    run_dir = tmp_path / "populations" / "dead"
+    for path in checkpoint.saved(run_dir):
+        damage_flip(path)
+    resumed = run_cli("resume", "dead", cwd=tmp_path)
+    assert resumed.returncode == 2
+    assert (
+        resumed.stderr.strip()
+        .splitlines()[-1]
+        .startswith("evolve: error: run dead: no intact checkpoint")
+    )
+    assert "Traceback" not in resumed.stderr
+
+
+def test_planted_pickle_champion_runs_nothing_in_evaluate_and_list(tmp_path):
+    if os.path.exists(MARKER):
+        os.unlink(MARKER)
+    assert run_cli("run", *RUN, "--generations", "2", "--name", "p", cwd=tmp_path).returncode == 0
+    run_dir = tmp_path / "populations" / "p"
+    for planted in planted_files().values():
+        (run_dir / "champion.evolve").write_bytes(planted)
+        evaluated = run_cli("evaluate", "p", "--episodes", "2", cwd=tmp_path)
+        assert evaluated.returncode == 2 and "champion.evolve" in evaluated.stderr
+        assert run_cli("list", cwd=tmp_path).returncode == 0
+    assert not os.path.exists(MARKER)
+
+
+def test_checkpoints_keep_the_newest_and_the_rule_holds(tmp_path):
+    result = run_cli(
+        "run",
+        *RUN,
+        "--generations",
+        "9",
+        "--set",
+        "run.keep_checkpoints=2",
+        "--name",
+        "keep",
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    run_dir = tmp_path / "populations" / "keep"
+    assert [p.name for p in checkpoint.saved(run_dir)] == ["gen-000009.evolve", "gen-000008.evolve"]
+
+
+def test_list_shows_runs(tmp_path):
+    assert run_cli("run", *RUN, "--generations", "2", "--name", "one", cwd=tmp_path).returncode == 0
+    listed = run_cli("list", "--json", cwd=tmp_path)
+    assert listed.returncode == 0, listed.stderr
+    (entry,) = json.loads(listed.stdout)
+    assert entry["name"] == "one" and entry["env"] == "CartPole-v1" and entry["algorithm"] == "ga"
+    assert entry["generation"] == 2 and entry["best"] > 0 and entry["solved"] is False
+    text = run_cli("list", cwd=tmp_path).stdout
+    assert text.splitlines()[0].split() == [
+        "name",
+        "env",
+        "algorithm",
+        "generation",
+        "best",
+        "solved",
+        "last_change",
+    ]
+    assert run_cli("list", "--dir", "nowhere", cwd=tmp_path).returncode == 2
+
+
+def test_python_api_loads_config_history_and_champion(tmp_path):
+    assert run_cli("run", *RUN, "--generations", "3", "--name", "api", cwd=tmp_path).returncode == 0
+    run = evolve.load_run(tmp_path / "populations" / "api")
+    assert run.config.algorithm.pop_size == 20 and run.env.id == "CartPole-v1"
+    assert run.history["generation"].tolist() == [0.0, 1.0, 2.0]
+    policy = run.champion()
+    action = policy(np.zeros(4))
+    assert action in (0, 1)
+    assert policy(np.zeros((5, 4))).shape == (5,)
+    with pytest.raises(evolve.results.UsageError):
+        evolve.load_run(tmp_path)
+
+
+def test_algorithm_state_round_trip_through_a_checkpoint(tmp_path, algorithm_name):
+    cfg = config.build(config.Sources())
+    cls = ALGORITHMS[algorithm_name]
+    a = cls(cfg.algorithms[algorithm_name], 6, seeding.algorithm_generator(0))
+    a.tell(-np.abs(a.ask()).sum(axis=1))
+    progress = checkpoint.Progress(
+        generation=1,
+        env_steps=10,
+        evaluations=5,
+        seconds=0.5,
+        champion=np.ones(6, dtype=np.float32),
+        champion_fitness=3.0,
+    )
+    checkpoint.save(tmp_path, progress, a, keep=3)
+    b = cls(cfg.algorithms[algorithm_name], 6, seeding.algorithm_generator(99))
+    restored = checkpoint.restore_latest(tmp_path, b)
+    assert (
+        restored.generation == 1 and restored.env_steps == 10 and restored.champion_fitness == 3.0
+    )
+    assert np.array_equal(restored.champion, progress.champion)
+    assert np.array_equal(a.ask(), b.ask())
+    a.tell(np.arange(a.ask().shape[0], dtype=float))
+    b.tell(np.arange(b.ask().shape[0], dtype=float))
+    assert np.array_equal(a.ask(), b.ask())
+
+
+def test_a_second_signal_exits_at_once_and_leaves_no_worker(tmp_path):
+    from test_cli import alive, children_of
+
+    run_dir = tmp_path / "populations" / "k"
+    proc = start(tmp_path, "--generations", "100000")
+    deadline = time.time() + 30
+    while rows_written(run_dir) < 2 and time.time() < deadline:
+        time.sleep(0.01)
+    workers = children_of(proc.pid)
+    os.kill(proc.pid, signal.SIGINT)
+    time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGINT)
+    _, stderr = proc.communicate(timeout=10)
+    assert proc.returncode == 130
+    assert "finishing this generation" in stderr and "checkpoint written" not in stderr
+    time.sleep(0.5)
+    assert workers and not [w for w in workers if alive(w)]

@@ -68,10 +68,9 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("plots") / f"{args.name}.gif"
     run_dir = rundir.find(Path(args.dir), args.name)
     episode = replay.replay_gif(run_dir, out, seed=args.seed, fps=args.fps)
-    ending = episode.ending
     print(
         f"wrote {out}: {episode.env_id}, champion of {args.name}, return "
-        f"{episode.episode_return:.2f} in {episode.steps} steps ({ending}), "
+        f"{episode.episode_return:.2f} in {episode.steps} steps ({episode.ending}), "
         f"{episode.frames} frames"
     )
     return 0

@@ -20,7 +20,8 @@ import numpy as np
 from matplotlib import font_manager
 from PIL import Image, ImageDraw, ImageFont
 
-from evolve import config, rundir, seeding, store
+from evolve import config, envs, rundir, seeding, store
+from evolve.envs import EnvInfo
 from evolve.errors import EnvFault, UsageError
 from evolve.evaluation import Setup
 from evolve.policy import MLPActor
@@ -67,7 +68,7 @@ class Replay:
     @property
     def ending(self) -> str:
         """How the episode ended, in words."""
-        return "episode over" if self.terminated else "step limit reached"
+        return "terminated" if self.terminated else "step limit reached"
 
 
 def _headless() -> None:
@@ -89,6 +90,18 @@ def _frame(env: gym.Env[Any, Any], env_id: str) -> np.ndarray:
     if not isinstance(frame, np.ndarray) or frame.ndim != 3 or frame.shape[2] not in (3, 4):
         raise UsageError(f"{env_id}: does not render rgb_array frames")
     return np.ascontiguousarray(frame[:, :, :3], dtype=np.uint8)
+
+
+def _check_renders(info: EnvInfo, max_episode_steps: int) -> None:
+    """A `UsageError` unless the env lists `rgb_array` among its render modes."""
+    plain = envs.make(info, max_episode_steps)
+    try:
+        modes = list(plain.metadata.get("render_modes") or [])
+    finally:
+        plain.close()
+    if "rgb_array" not in modes:
+        listed = ", ".join(map(str, modes)) or "none"
+        raise UsageError(f"{info.id} does not render rgb_array frames (its render modes: {listed})")
 
 
 def record(run_dir: Path, seed: int = 0, on_frame: FrameSink | None = None) -> Replay:
@@ -115,6 +128,7 @@ def record(run_dir: Path, seed: int = 0, on_frame: FrameSink | None = None) -> R
     actor = MLPActor(layout, params[None])
     episode_seed = seeding.evaluate_episode_seeds(seed, 1)[0]
     _headless()
+    _check_renders(info, cfg.env.max_episode_steps)
     try:
         env = gym.make(
             info.id,
@@ -122,7 +136,7 @@ def record(run_dir: Path, seed: int = 0, on_frame: FrameSink | None = None) -> R
             max_episode_steps=cfg.env.max_episode_steps,
             **info.kwargs,
         )
-    except gym.error.Error as exc:
+    except (gym.error.Error, TypeError) as exc:
         raise UsageError(f"{info.id}: cannot render: {exc}") from exc
     replay = Replay(info.id, episode_seed, fps=int(env.metadata.get("render_fps") or 30))
     discrete = isinstance(info.action_space, gym.spaces.Discrete)

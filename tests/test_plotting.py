@@ -1,0 +1,330 @@
+"""Fitness figures: the plotted data is the history, every x axis, formats, aggregation, bad input."""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from conftest import TESTS, run_cli
+
+from evolve import plotting
+from evolve.errors import UsageError
+from evolve.history import COLUMNS
+
+HEADER = ",".join(COLUMNS)
+
+
+def history_rows(n, seed=0, eval_every=3, steps_per_gen=1000):
+    """Rows in the history.csv format, with values that depend on the seed."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for g in range(n):
+        best = float(min(500.0, 20.0 + 40.0 * g + rng.integers(0, 30)))
+        mean = best / 2 + float(rng.random())
+        measured = g % eval_every == eval_every - 1
+        rows.append(
+            {
+                "generation": g,
+                "env_steps": (g + 1) * steps_per_gen + seed * 37,
+                "evaluations": (g + 1) * 10,
+                "seconds": 0.25 * (g + 1) + 0.01 * seed,
+                "best": best,
+                "mean": mean,
+                "median": mean - 1.5,
+                "std": 10.0 + g,
+                "min": 9.0,
+                "failed": 0,
+                "eval_return": best - 5.0 if measured else None,
+            }
+        )
+    return rows
+
+
+def write_run(
+    parent, name, rows, seed=0, sigma=0.1, episodes=5, target="475.0", columns=COLUMNS, tail=""
+):
+    run_dir = parent / name
+    run_dir.mkdir(parents=True)
+    (run_dir / "config.toml").write_text(
+        f'[run]\nalgorithm = "ga"\nseed = {seed}\ntarget = {target}\neval_episodes = 7\n'
+        f'[env]\nid = "CartPole-v1"\n[evaluation]\nepisodes = {episodes}\n[ga]\nsigma = {sigma}\n'
+    )
+    lines = [",".join(columns)]
+    for row in rows:
+        cells = ["" if row.get(c) is None else repr(row[c]) for c in columns]
+        lines.append(",".join(cells))
+    (run_dir / "history.csv").write_text("\r\n".join(lines) + "\r\n" + tail)
+    return run_dir
+
+
+def by_gid(fig, gid):
+    ax = fig.axes[0]
+    found = [a for a in [*ax.lines, *ax.collections] if a.get_gid() == gid]
+    assert len(found) == 1, (gid, [a.get_gid() for a in [*ax.lines, *ax.collections]])
+    return found[0]
+
+
+def column(rows, name):
+    return np.array([math.nan if r[name] is None else float(r[name]) for r in rows])
+
+
+def band_limits(collection, xs):
+    vertices = collection.get_paths()[0].vertices
+    low = [vertices[np.isclose(vertices[:, 0], x), 1].min() for x in xs]
+    high = [vertices[np.isclose(vertices[:, 0], x), 1].max() for x in xs]
+    return np.array(low), np.array(high)
+
+
+def test_single_run_plots_exactly_the_history(tmp_path):
+    rows = history_rows(10)
+    run_dir = write_run(tmp_path, "a", rows)
+    fig = plotting.figure([run_dir])
+    xs = column(rows, "generation")
+    for name in ("best", "mean", "median"):
+        line = by_gid(fig, f"a:{name}")
+        assert np.array_equal(line.get_xdata(), xs)
+        assert np.array_equal(line.get_ydata(), column(rows, name))
+    low, high = band_limits(by_gid(fig, "a:band"), xs)
+    mean, std = column(rows, "mean"), column(rows, "std")
+    assert np.allclose(low, mean - std) and np.allclose(high, mean + std)
+    measured = [r for r in rows if r["eval_return"] is not None]
+    points = by_gid(fig, "a:eval_return").get_offsets()
+    assert np.array_equal(points[:, 0], column(measured, "generation"))
+    assert np.array_equal(points[:, 1], column(measured, "eval_return"))
+    assert [tuple(t.get_ydata()) for t in fig.axes[0].lines if t.get_gid() == "target"] == [
+        (475.0, 475.0)
+    ]
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "best fitness" in legend and "target 475 (reward threshold)" in legend
+    assert "(7 fresh episodes)" in " ".join(legend)
+    assert fig._suptitle.get_text() == "CartPole-v1 · ga · seed 0"
+    assert "10 generations" in fig.axes[0].get_title()
+    assert fig.axes[0].get_ylabel() == "return (fitness: mean of 5 episodes)"
+
+
+@pytest.mark.parametrize("x", ["generation", "env_steps", "seconds"])
+def test_each_x_axis(tmp_path, x):
+    rows = history_rows(6)
+    run_dir = write_run(tmp_path, "a", rows)
+    fig = plotting.figure([run_dir], x=x)
+    assert np.array_equal(by_gid(fig, "a:best").get_xdata(), column(rows, x))
+    assert np.array_equal(
+        by_gid(fig, "a:eval_return").get_offsets()[:, 0], [column(rows, x)[2], column(rows, x)[5]]
+    )
+    assert fig.axes[0].get_xlabel() == plotting.X_AXES[x]
+    with pytest.raises(UsageError, match="x axis 'steps': must be one of"):
+        plotting.figure([run_dir], x="steps")
+
+
+@pytest.mark.parametrize(
+    "suffix, magic", [(".png", b"\x89PNG"), (".svg", b"<?xml"), (".pdf", b"%PDF")]
+)
+def test_each_output_format(tmp_path, suffix, magic):
+    run_dir = write_run(tmp_path, "a", history_rows(4))
+    out = plotting.save(plotting.figure([run_dir]), tmp_path / "deep" / f"fig{suffix}")
+    assert out.read_bytes().startswith(magic)
+
+
+def test_png_is_sized_for_a_slide(tmp_path):
+    from PIL import Image
+
+    run_dir = write_run(tmp_path, "a", history_rows(4))
+    out = plotting.save(plotting.figure([run_dir]), tmp_path / "fig.png")
+    with Image.open(out) as image:
+        assert image.size == (1500, 843)
+
+
+def test_unknown_format_is_refused(tmp_path):
+    with pytest.raises(UsageError, match=r"--out .*fig.jpg: unknown format '.jpg'"):
+        plotting.check_out(tmp_path / "fig.jpg")
+
+
+def test_overlay_names_env_algorithm_and_seed(tmp_path):
+    dirs = [write_run(tmp_path, f"s{s}", history_rows(5 + s, seed=s), seed=s) for s in range(3)]
+    fig = plotting.figure(dirs, x="env_steps")
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert [f"CartPole-v1 · ga · seed {s}" for s in range(3)] == legend[:3]
+    for s in range(3):
+        rows = history_rows(5 + s, seed=s)
+        line = by_gid(fig, f"s{s}:best")
+        assert np.array_equal(line.get_xdata(), column(rows, "env_steps"))
+        assert np.array_equal(line.get_ydata(), column(rows, "best"))
+        assert np.array_equal(by_gid(fig, f"s{s}:mean").get_ydata(), column(rows, "mean"))
+    assert "3 runs" in fig._suptitle.get_text()
+
+
+def test_overlay_labels_that_would_clash_name_the_difference(tmp_path):
+    a = write_run(tmp_path, "a", history_rows(3), sigma=0.1)
+    b = write_run(tmp_path, "b", history_rows(3), sigma=0.05)
+    legend = [t.get_text() for t in plotting.figure([a, b]).axes[0].get_legend().get_texts()]
+    assert legend[:2] == [
+        "CartPole-v1 · ga · seed 0 · sigma=0.1",
+        "CartPole-v1 · ga · seed 0 · sigma=0.05",
+    ]
+
+
+def test_aggregate_is_the_mean_across_seeds_over_the_common_generations(tmp_path):
+    lengths = (8, 10, 12)
+    dirs = [
+        write_run(tmp_path, f"s{s}", history_rows(n, seed=s), seed=s) for s, n in enumerate(lengths)
+    ]
+    fig = plotting.figure(dirs, aggregate=True)
+    best = np.stack([column(history_rows(n, seed=s), "best")[:8] for s, n in enumerate(lengths)])
+    mean = np.stack([column(history_rows(n, seed=s), "mean")[:8] for s, n in enumerate(lengths)])
+    line = by_gid(fig, "group0:best")
+    assert np.array_equal(line.get_xdata(), np.arange(8))
+    assert np.allclose(line.get_ydata(), best.mean(axis=0))
+    assert np.allclose(by_gid(fig, "group0:mean").get_ydata(), mean.mean(axis=0))
+    low, high = band_limits(by_gid(fig, "group0:band"), np.arange(8))
+    assert np.allclose(low, best.mean(0) - best.std(0))
+    assert np.allclose(high, best.mean(0) + best.std(0))
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert legend[0] == "CartPole-v1 · ga · seeds 0-2\n(mean of 3 runs)"
+    assert fig.axes[0].get_title() == "up to generation 7, the range all 3 runs cover"
+
+
+def test_aggregate_on_env_steps_interpolates_over_the_shared_range(tmp_path):
+    dirs = [write_run(tmp_path, f"s{s}", history_rows(6, seed=s), seed=s) for s in range(2)]
+    fig = plotting.figure(dirs, x="env_steps", aggregate=True)
+    xs = by_gid(fig, "group0:best").get_xdata()
+    runs = [history_rows(6, seed=s) for s in range(2)]
+    assert xs[0] == max(column(r, "env_steps")[0] for r in runs)
+    assert xs[-1] == min(column(r, "env_steps")[-1] for r in runs)
+    expected = np.mean(
+        [np.interp(xs, column(r, "env_steps"), column(r, "best")) for r in runs], axis=0
+    )
+    assert np.allclose(by_gid(fig, "group0:best").get_ydata(), expected)
+
+
+def test_aggregate_groups_runs_that_differ_in_more_than_seed(tmp_path):
+    dirs = [
+        write_run(tmp_path, "a0", history_rows(4, seed=0), seed=0),
+        write_run(tmp_path, "a1", history_rows(4, seed=1), seed=1),
+        write_run(tmp_path, "b0", history_rows(4, seed=2), seed=0, sigma=0.3),
+    ]
+    fig = plotting.figure(dirs, aggregate=True)
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert legend[:2] == [
+        "CartPole-v1 · ga · seeds 0, 1 · sigma=0.1\n(mean of 2 runs)",
+        "CartPole-v1 · ga · seed 0 · sigma=0.3\n(mean of 1 run)",
+    ]
+    assert np.array_equal(
+        by_gid(fig, "group1:best").get_ydata(), column(history_rows(4, seed=2), "best")
+    )
+
+
+def test_run_in_progress_extra_columns_and_a_half_written_line(tmp_path):
+    columns = (*COLUMNS, "species")
+    rows = [dict(r, species=3) for r in history_rows(3)]
+    run_dir = write_run(tmp_path, "a", rows, columns=columns, tail="3,4000,40,1.0,2")
+    fig = plotting.figure([run_dir], x="seconds")
+    assert np.array_equal(by_gid(fig, "a:best").get_ydata(), column(rows, "best"))
+    assert not (run_dir / "champion.evolve").exists()
+
+
+def test_not_a_number_names_file_line_and_column(tmp_path):
+    run_dir = write_run(tmp_path, "a", history_rows(3))
+    lines = (run_dir / "history.csv").read_text().splitlines()
+    cells = lines[2].split(",")
+    cells[COLUMNS.index("best")] = "lots"
+    lines[2] = ",".join(cells)
+    (run_dir / "history.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(UsageError, match=r"history.csv, line 3: best = 'lots': not a number"):
+        plotting.figure([run_dir])
+
+
+def test_all_failed_generation_leaves_a_gap(tmp_path):
+    rows = history_rows(4)
+    rows[2].update(best=math.nan, mean=math.nan, median=math.nan, std=math.nan)
+    fig = plotting.figure([write_run(tmp_path, "a", rows)])
+    assert np.isnan(by_gid(fig, "a:best").get_ydata()[2])
+
+
+def one_line_error(result):
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    return lines[0]
+
+
+def test_cli_default_output_and_dir(tmp_path):
+    write_run(tmp_path / "pops", "a", history_rows(4))
+    write_run(tmp_path / "pops", "b", history_rows(4, seed=1), seed=1)
+    result = run_cli("plot", "a", "--dir", "pops", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "wrote plots/a.png"
+    assert (tmp_path / "plots" / "a.png").read_bytes().startswith(b"\x89PNG")
+    result = run_cli(
+        "plot",
+        "a",
+        "b",
+        "--dir",
+        "pops",
+        "--aggregate",
+        "--x",
+        "seconds",
+        "--out",
+        "c.svg",
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "c.svg").read_bytes().startswith(b"<?xml")
+
+
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path):
+    write_run(tmp_path / "populations", "ok", history_rows(3))
+    write_run(tmp_path / "populations", "empty", [])
+    cases = [
+        (["plot", "nope"], "no run 'nope' in populations"),
+        (["plot", "empty"], "history.csv: no generations recorded yet"),
+        (["plot", "ok", "--x", "steps"], "argument --x: invalid choice: 'steps'"),
+        (["plot", "ok", "--out", "a.jpg"], "--out a.jpg: unknown format '.jpg'"),
+    ]
+    for args, expected in cases:
+        assert expected in one_line_error(run_cli(*args, cwd=tmp_path))
+
+
+def test_plot_of_a_real_run_in_progress(tmp_path):
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "evolve",
+            "run",
+            "--generations",
+            "100000",
+            "--target",
+            "inf",
+            "--pop-size",
+            "10",
+            "--episodes",
+            "2",
+            "--backend",
+            "serial",
+            "--name",
+            "live",
+        ],
+        cwd=tmp_path,
+        env=dict(os.environ, PYTHONPATH=str(TESTS)),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        history = tmp_path / "populations" / "live" / "history.csv"
+        deadline = time.time() + 60
+        while time.time() < deadline and not (
+            history.exists() and len(history.read_text().splitlines()) > 3
+        ):
+            time.sleep(0.05)
+        fig = plotting.figure([tmp_path / "populations" / "live"], x="env_steps")
+        ys = by_gid(fig, "live:best").get_ydata()
+        assert len(ys) >= 3
+        result = run_cli("plot", "live", cwd=tmp_path)
+        assert result.returncode == 0, result.stderr
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=60)

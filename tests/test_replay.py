@@ -1,0 +1,107 @@
+"""The champion in motion: one episode rendered headless to an animated GIF."""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import run_cli
+from PIL import Image
+
+from evolve import replay
+from evolve.errors import UsageError
+
+TINY = ["--generations", "2", "--pop-size", "10", "--episodes", "2", "--set", "run.eval_episodes=3"]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """A CartPole run (episodes cut at 60 steps, to keep the GIF small) and a fake-env run."""
+    root = tmp_path_factory.mktemp("replay")
+    for args in (
+        ["--max-episode-steps", "60", "--name", "cart"],
+        ["--env", "fake_envs:Counter-v0", "--name", "fake"],
+    ):
+        result = run_cli("run", *TINY, "--backend", "serial", *args, cwd=root)
+        assert result.returncode == 0, result.stderr
+    return root
+
+
+def frames_of(path):
+    with Image.open(path) as gif:
+        assert gif.format == "GIF" and gif.info["loop"] == 0
+        frames = []
+        durations = []
+        for k in range(gif.n_frames):
+            gif.seek(k)
+            frames.append(np.asarray(gif.convert("RGB")))
+            durations.append(gif.info["duration"])
+    return frames, durations
+
+
+def test_replay_writes_an_animated_gif_of_the_evaluate_episode(runs):
+    result = run_cli("replay", "cart", "--out", "out/cart.gif", cwd=runs)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == ""  # headless: no pygame banner, no SDL or audio complaints
+    frames, durations = frames_of(runs / "out" / "cart.gif")
+    evaluated = run_cli("evaluate", "cart", "--episodes", "1", "--seed", "0", "--json", cwd=runs)
+    episode_return = json.loads(evaluated.stdout)["mean"]
+    steps = int(episode_return)  # CartPole: reward 1 per step
+    assert len(frames) == steps + 1 > 10
+    assert f"return {episode_return:.2f} in {steps} steps" in result.stdout
+    assert f"{steps + 1} frames" in result.stdout
+    assert frames[0].shape == (400 + replay.HEADER, 600, 3)
+    assert not np.array_equal(frames[0], frames[len(frames) // 2])  # it moves
+    assert durations[0] == 20 and durations[-1] == 1500  # the env's 50 fps; the end is held
+
+
+def test_record_streams_frames_with_the_running_return(runs):
+    seen = []
+    episode = replay.record(
+        runs / "populations" / "cart",
+        seed=3,
+        on_frame=lambda frame, step, total, ending: seen.append((frame.shape, step, total, ending)),
+    )
+    assert episode.frames == len(seen) == episode.steps + 1
+    assert [s[1] for s in seen] == list(range(episode.steps + 1))
+    assert [s[2] for s in seen] == [float(k) for k in range(episode.steps + 1)]
+    assert [s[3] for s in seen[:-1]] == [None] * episode.steps
+    assert seen[-1][3] == episode.ending
+    assert episode.seed != replay.record(runs / "populations" / "cart", seed=4).seed
+
+
+def one_line_error(result):
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    return lines[0]
+
+
+def test_bad_replays_are_one_line_and_exit_2(runs):
+    in_progress = runs / "populations" / "no-champion"
+    in_progress.mkdir(exist_ok=True)
+    config_text = (runs / "populations" / "cart" / "config.toml").read_text()
+    (in_progress / "config.toml").write_text(config_text)
+    cases = [
+        (["replay", "nope"], "no run 'nope' in populations"),
+        (["replay", "no-champion"], "run no-champion has no champion yet"),
+    ]
+    for args, expected in cases:
+        assert expected in one_line_error(run_cli(*args, cwd=runs))
+
+
+@pytest.mark.parametrize(
+    "run, kwargs, expected",
+    [
+        ("cart", {"out": "cart.png"}, "--out cart.png: replays are written as .gif"),
+        ("cart", {"seed": -1}, "--seed -1: must be >= 0"),
+        ("cart", {"fps": 0.0}, "--fps 0: must be between 1 and 50"),
+        ("fake", {}, "fake_envs:Counter-v0 does not render rgb_array frames"),
+    ],
+)
+def test_bad_replay_arguments(runs, tmp_path, run, kwargs, expected):
+    kwargs = {"out": "x.gif", **kwargs}
+    kwargs["out"] = tmp_path / kwargs["out"]
+    with pytest.raises(UsageError) as error:
+        replay.replay_gif(runs / "populations" / run, **kwargs)
+    assert expected in str(error.value).replace(str(tmp_path) + "/", "")
+    assert not list(tmp_path.iterdir())

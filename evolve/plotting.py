@@ -226,7 +226,7 @@ def _marker(n: int) -> str:
     return "o" if n <= 15 else ""
 
 
-def _single(ax: Axes, run: RunHistory, x: str) -> list[Any]:
+def _single(ax: Axes, run: RunHistory, x: str) -> None:
     c = run.columns
     xs, mean, std = c[x], c["mean"], c["std"]
     marker = _marker(len(run))
@@ -236,9 +236,6 @@ def _single(ax: Axes, run: RunHistory, x: str) -> list[Any]:
     (mean_line,) = ax.plot(
         xs, mean, color=MEAN, linewidth=2, marker=marker, markersize=4, gid=f"{run.name}:mean"
     )
-    (median_line,) = ax.plot(
-        xs, c["median"], color=MEDIAN, linewidth=1.5, linestyle="--", gid=f"{run.name}:median"
-    )
     (best_line,) = ax.plot(
         xs,
         c["best"],
@@ -247,6 +244,10 @@ def _single(ax: Axes, run: RunHistory, x: str) -> list[Any]:
         marker=marker,
         markersize=4,
         gid=f"{run.name}:best",
+    )
+    # Drawn over the best line: once most of the population is as good, the two coincide.
+    (median_line,) = ax.plot(
+        xs, c["median"], color=MEDIAN, linewidth=1.6, linestyle="--", gid=f"{run.name}:median"
     )
     handles: list[Any] = [best_line, (band, mean_line), median_line]
     labels = ["best fitness", "population mean ± 1 std", "population median"]
@@ -269,7 +270,6 @@ def _single(ax: Axes, run: RunHistory, x: str) -> list[Any]:
         handles.append(line)
         labels.append(str(line.get_label()))
     ax.legend(handles, labels, **_LEGEND)
-    return handles
 
 
 def _overlay(ax: Axes, runs: Sequence[RunHistory], x: str) -> None:

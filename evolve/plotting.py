@@ -29,7 +29,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from matplotlib import rc_context
+from matplotlib import colormaps, rc_context
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -226,6 +226,13 @@ def _marker(n: int) -> str:
     return "o" if n <= 15 else ""
 
 
+def _colours(n: int) -> list[Any]:
+    """The palette; past its 8 colours, n steps along viridis (also colour-blind safe)."""
+    if n <= len(PALETTE):
+        return list(PALETTE[:n])
+    return [colormaps["viridis"](v) for v in np.linspace(0.0, 0.9, n)]
+
+
 def _single(ax: Axes, run: RunHistory, x: str) -> None:
     c = run.columns
     xs, mean, std = c[x], c["mean"], c["std"]
@@ -247,8 +254,16 @@ def _single(ax: Axes, run: RunHistory, x: str) -> None:
     )
     # Drawn over the best line: once most of the population is as good, the two coincide.
     (median_line,) = ax.plot(
-        xs, c["median"], color=MEDIAN, linewidth=1.6, linestyle="--", gid=f"{run.name}:median"
+        xs,
+        c["median"],
+        color=MEDIAN,
+        linewidth=1.6,
+        linestyle="--",
+        marker="x" if len(run) == 1 else "",
+        gid=f"{run.name}:median",
     )
+    if len(run) == 1:  # a band of one point has no width: show the std as a bar
+        ax.vlines(xs, mean - std, mean + std, color=MEAN, alpha=0.3, linewidth=10)
     handles: list[Any] = [best_line, (band, mean_line), median_line]
     labels = ["best fitness", "population mean ± 1 std", "population median"]
     measured = ~np.isnan(c["eval_return"])
@@ -276,8 +291,7 @@ def _overlay(ax: Axes, runs: Sequence[RunHistory], x: str) -> None:
     handles: list[Any] = []
     labels = _labels(runs)
     any_heldout = False
-    for k, run in enumerate(runs):
-        colour = PALETTE[k % len(PALETTE)]
+    for run, colour in zip(runs, _colours(len(runs)), strict=True):
         c = run.columns
         marker = _marker(len(run))
         (best,) = ax.plot(
@@ -389,8 +403,7 @@ def _aggregate(ax: Axes, runs: Sequence[RunHistory], x: str) -> str:
     labels: list[str] = []
     truncated = False
     xs = np.zeros(0)
-    for k, group in enumerate(groups):
-        colour = PALETTE[k % len(PALETTE)]
+    for k, (group, colour) in enumerate(zip(groups, _colours(len(groups)), strict=True)):
         xs, values = align(group, x)
         truncated |= any(run.columns[x][-1] > xs[-1] for run in group)
         best, mean = values["best"], values["mean"]
@@ -526,10 +539,15 @@ def figure(
         ax.set_xlabel(X_AXES[x])
         ax.set_ylabel(_y_label(histories))
         if x == "generation":
-            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True, min_n_ticks=1))
         elif x == "env_steps":
             ax.xaxis.set_major_formatter(EngFormatter(sep=""))
         ax.margins(x=0.02)
+        values = np.concatenate([run.columns[x] for run in histories])
+        if values.min() == values.max():  # a single x value: a sensible window around it
+            centre = float(values[0])
+            half = 0.5 if x == "generation" else max(1.0, abs(centre) * 0.2)
+            ax.set_xlim(centre - half, centre + half)
     return fig
 
 

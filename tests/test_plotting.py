@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 from conftest import TESTS, run_cli
+from matplotlib.colors import to_rgba
 
 from evolve import plotting
 from evolve.errors import UsageError
@@ -328,3 +329,19 @@ def test_plot_of_a_real_run_in_progress(tmp_path):
     finally:
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=60)
+
+
+def test_a_run_with_one_generation_is_visible(tmp_path):
+    rows = history_rows(1)
+    fig = plotting.figure([write_run(tmp_path, "a", rows)])
+    assert by_gid(fig, "a:best").get_marker() == "o"
+    assert fig.axes[0].get_xlim() == (-0.5, 0.5)
+
+
+def test_many_runs_get_distinct_colours(tmp_path):
+    dirs = [write_run(tmp_path, f"s{s}", history_rows(3, seed=s), seed=s) for s in range(11)]
+    fig = plotting.figure(dirs)
+    colours = {
+        tuple(np.round(to_rgba(by_gid(fig, f"s{s}:best").get_color()), 4)) for s in range(11)
+    }
+    assert len(colours) == 11

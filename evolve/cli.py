@@ -6,6 +6,7 @@ env that raised (one line; the traceback goes to the run's log); 130 after Ctrl-
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -15,7 +16,7 @@ import numpy as np
 
 from evolve import __version__, baselines, config, envs, plot_cli, results, rundir, seeding, store
 from evolve.algorithms import ALGORITHMS
-from evolve.errors import EnvFault, UsageError
+from evolve.errors import RunFailure, UsageError
 from evolve.evaluation import Setup
 from evolve.lockstep import open_lockstep
 from evolve.policy import MLPActor
@@ -134,9 +135,8 @@ def _execute(
     args: argparse.Namespace, cfg: config.Config, info: envs.EnvInfo, run_dir: Path, resume: bool
 ) -> int:
     """Run or resume with graceful signal handling; print how it ended."""
-    stop = GracefulStop()
-    stop.install()
-    outcome = execute(cfg, info, run_dir, _reporters(args), stop, resume=resume)
+    with GracefulStop() as stop:
+        outcome = execute(cfg, info, run_dir, _reporters(args), stop, resume=resume)
     held = "not evaluated" if outcome.eval_return is None else f"{outcome.eval_return:.2f}"
     verdict = "solved" if outcome.solved else f"stopped ({outcome.reason})"
     print(
@@ -260,9 +260,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as exc:
         print(f"evolve: error: {exc}", file=sys.stderr)
         return 2
-    except EnvFault as fault:
-        print(f"evolve: error: {fault}", file=sys.stderr)
+    except RunFailure as failure:
+        print(f"evolve: error: {failure}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("evolve: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug: one line here, the traceback in the run's log if there is one
+        if os.environ.get("EVOLVE_DEBUG"):
+            raise
+        print(f"evolve: unexpected error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1

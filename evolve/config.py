@@ -75,6 +75,10 @@ class EvaluationSection:
         4, low=1, doc="chunks per worker and generation (load balance)"
     )
     vector_env: bool = setting(True, doc="use gymnasium's numpy vector env where the env has one")
+    chunk_timeout: float = setting(
+        0.0, low=0.0, doc="seconds before a chunk's worker counts as hung (0: from episode length)"
+    )
+    retries: int = setting(2, low=0, doc="times a chunk whose worker died or hung is retried")
 
 
 SECTIONS: dict[str, type[Any]] = {
@@ -213,7 +217,9 @@ def _build_section(name: str, cls: type[Any], sources: Sources) -> Any:
         values[key] = value
     built = cls(**values)
     for key, message in getattr(built, "check", lambda: [])():
-        origin = sources.origins.get((name, key), "config")
+        set_keys = [k for (section, k) in sources.origins if section == name]
+        involved = key if key in set_keys else next((k for k in set_keys if k in message), None)
+        origin = sources.origins.get((name, involved), "defaults") if involved else "defaults"
         raise _problem(origin, name, key, getattr(built, key), message)
     return built
 

@@ -1,7 +1,8 @@
 """The two kinds of failure a user is told about in one line.
 
 `UsageError` is the user's to fix (bad flag, config value, run name): exit 2.
-`EnvFault` is a bug in the environment (it raised): exit 1.
+`RunFailure` stopped a run that was set up correctly (an env that raised, a worker that kept dying,
+a disk that filled up): exit 1.
 """
 
 
@@ -9,7 +10,11 @@ class UsageError(Exception):
     """Bad usage, bad configuration or a bad/missing run: exit code 2, one line on stderr."""
 
 
-class EnvFault(Exception):
+class RunFailure(Exception):
+    """A run stopped by a failure it cannot recover from: exit code 1, one line on stderr."""
+
+
+class EnvFault(RunFailure):
     """The environment raised an exception: exit code 1, one line naming the env and the message."""
 
     def __init__(self, env_id: str, message: str, traceback_text: str = "") -> None:

@@ -2,20 +2,16 @@
 
 The population is cut into chunks of consecutive individuals; a worker plays a whole chunk in
 lockstep (`rollout.play`). Results do not depend on the chunking: each individual's episodes are
-computed by the same operations whatever else shares its chunk. The process pool is started once
-and lives for the whole session; workers build their envs once and reuse them, receive parameters
-as numpy arrays, and forward their log records to the run's log through multiprocessing-logging.
+computed by the same operations whatever else shares its chunk. The process pool (`pool.py`) is
+started once and lives for the whole session; workers build their envs once and reuse them,
+receive parameters as numpy arrays, and forward their log records to the run's log through
+multiprocessing-logging. A chunk whose worker dies or hangs is retried on a fresh worker.
 """
 
 import logging
-import multiprocessing
 import os
-import signal
-import threading
 import time
 from collections.abc import Sequence
-from concurrent.futures import Future, ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,7 +20,9 @@ import numpy as np
 from evolve import envs, lockstep
 from evolve.config import Config
 from evolve.envs import EnvInfo
+from evolve.errors import RunFailure
 from evolve.policy import MLPActor, MLPLayout
+from evolve.pool import TaskLost, WorkerPool
 from evolve.rollout import Episodes, play
 
 log = logging.getLogger("evolve.evaluation")
@@ -115,18 +113,8 @@ class Worker:
 _worker: Worker | None = None
 
 
-def _watch_parent(parent: int) -> None:
-    """Exit when the parent process is gone, so that no worker outlives its run."""
-    while os.getppid() == parent:
-        time.sleep(0.2)
-    os._exit(1)
-
-
 def _init_worker(setup: Setup) -> None:
     global _worker
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the main process decides how to stop
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    threading.Thread(target=_watch_parent, args=(os.getppid(),), daemon=True).start()
     _worker = Worker(setup)
 
 
@@ -162,56 +150,83 @@ def _combine(parts: list[Episodes]) -> Evaluation:
 
 
 class Evaluator:
-    """Evaluates candidates on the configured backend; use as a context manager."""
+    """Evaluates candidates on the configured backend; use as a context manager.
 
-    def __init__(self, setup: Setup, backend: str, workers: int, chunks_per_worker: int) -> None:
+    Args:
+        setup: what the workers build.
+        backend: "serial" (in this process) or "process" (a `WorkerPool`).
+        workers: worker processes.
+        chunks_per_worker: chunks per worker and evaluation, for load balance.
+        chunk_timeout: seconds a chunk may take before its worker is killed and the chunk retried;
+            0 derives a generous one from the chunk's size and the episode limit.
+        retries: how many times a chunk whose worker died or hung is given again.
+    """
+
+    def __init__(
+        self,
+        setup: Setup,
+        backend: str,
+        workers: int,
+        chunks_per_worker: int,
+        chunk_timeout: float = 0.0,
+        retries: int = 2,
+    ) -> None:
         self.setup = setup
         self.backend = backend
-        self.workers = workers
         self.chunks = workers * chunks_per_worker if backend == "process" else 1
+        self.chunk_timeout = chunk_timeout
         self.layout = setup.layout()
         self._local: Worker | None = None
-        self._pool: ProcessPoolExecutor | None = None
+        self._pool: WorkerPool | None = None
         if backend == "process":
-            context = multiprocessing.get_context("fork")
-            self._pool = ProcessPoolExecutor(
-                max_workers=workers, mp_context=context, initializer=_init_worker, initargs=(setup,)
-            )
+            self._pool = WorkerPool(workers, _init_worker, (setup,), retries=retries)
         else:
             self._local = Worker(setup)
 
+    def deadline(self, individuals: int, episodes: int) -> float:
+        """Seconds a chunk may take: the configured timeout, or 60 s + 1 ms per possible env step."""
+        if self.chunk_timeout > 0:
+            return self.chunk_timeout
+        return 60.0 + 1e-3 * individuals * episodes * self.setup.max_episode_steps
+
     def evaluate(
-        self, params: np.ndarray, seeds: Sequence[int], sample_key: int | None = None
+        self,
+        params: np.ndarray,
+        seeds: Sequence[int],
+        sample_key: int | None = None,
+        label: str = "evaluation",
     ) -> Evaluation:
-        """Fitness of each row of `params` over the episodes of `seeds`."""
+        """Fitness of each row of `params` over the episodes of `seeds`.
+
+        Raises:
+            RunFailure: a chunk kept killing or hanging its worker (`label` names the occasion).
+        """
         params = np.ascontiguousarray(params, dtype=np.float32)
         bounds = chunk_bounds(len(params), self.chunks)
         if self._local is not None:
             parts = [self._local.play(params[a:b], a, seeds, sample_key) for a, b in bounds]
             return _combine(parts)
         assert self._pool is not None
-        futures: list[Future[Episodes]] = [
-            self._pool.submit(_play_chunk, params[a:b], a, list(seeds), sample_key)
-            for a, b in bounds
-        ]
+        tasks = [(params[a:b], a, list(seeds), sample_key) for a, b in bounds]
+        deadline = self.deadline(max(b - a for a, b in bounds), len(seeds))
         try:
-            return _combine([f.result() for f in futures])
-        except BrokenProcessPool as exc:
-            raise RuntimeError("a worker process died during evaluation") from exc
-        finally:
-            for f in futures:
-                f.cancel()
+            return _combine(self._pool.map(_play_chunk, tasks, deadline))
+        except TaskLost as lost:
+            a, b = bounds[lost.index]
+            raise RunFailure(
+                f"{label}: individuals {a}-{b - 1} failed {lost.attempts} times on "
+                f"{self.setup.info.id}: {lost.reason}"
+            ) from lost
 
     def kill(self) -> None:
         """Kill the workers at once (a second Ctrl-C)."""
         if self._pool is not None:
-            for process in list(getattr(self._pool, "_processes", {}).values()):
-                process.kill()
+            self._pool.kill()
 
     def close(self) -> None:
         """Stop the workers."""
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool.close()
             self._pool = None
 
     def __enter__(self) -> "Evaluator":

@@ -9,6 +9,8 @@ checkpoints and the reporters.
 import logging
 import time
 import traceback
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +22,7 @@ from evolve.algorithms.base import ranking
 from evolve.checkpoint import Progress
 from evolve.config import Config
 from evolve.envs import EnvInfo
-from evolve.errors import EnvFault, UsageError
+from evolve.errors import EnvFault, RunFailure, UsageError
 from evolve.evaluation import Evaluator, Setup
 from evolve.history import HistoryWriter, Row, statistics
 from evolve.signals import GracefulStop
@@ -103,7 +105,9 @@ class Session:
         assert self.progress.champion is not None
         run = self.config.run
         seeds = seeding.heldout_episode_seeds(run.seed, generation, run.eval_episodes)
-        return float(self.evaluator.evaluate(self.progress.champion[None], seeds).fitness[0])
+        label = f"generation {generation} held-out evaluation"
+        champion = self.progress.champion[None]
+        return float(self.evaluator.evaluate(champion, seeds, label=label).fitness[0])
 
     def _update_champion(
         self, generation: int, candidates: np.ndarray, fitness: np.ndarray
@@ -128,7 +132,7 @@ class Session:
             run.seed, generation, self.config.evaluation.episodes
         )
         key = seeding.sampling_key(run.seed, generation) if self.config.policy.stochastic else None
-        result = self.evaluator.evaluate(candidates, seeds, key)
+        result = self.evaluator.evaluate(candidates, seeds, key, label=f"generation {generation}")
         for index, reason in sorted(result.reasons.items()):
             log.warning(
                 "generation %d: individual %d failed on %s: %s",
@@ -178,7 +182,8 @@ class Session:
                 self._checkpoint(writer)
             while not p.finished and p.generation < run.generations:
                 row = self._generation(p.generation, started, seconds_before)
-                writer.append(row)
+                with self._writing("history.csv"):
+                    writer.append(row)
                 eval_return = row.eval_return
                 interrupted = self.stop is not None and self.stop.requested
                 if p.finished or interrupted or p.generation % run.checkpoint_every == 0:
@@ -202,11 +207,26 @@ class Session:
             p.generation, p.env_steps, p.seconds, p.champion_fitness, eval_return, reason
         )
 
+    @contextmanager
+    def _writing(self, what: str) -> Iterator[None]:
+        """Turn a failed write (full disk, unwritable directory) into one clear `RunFailure`."""
+        try:
+            yield
+        except OSError as exc:
+            intact = checkpoint.saved(self.run_dir)
+            kept = f"{intact[0].name} is intact" if intact else "no checkpoint was written yet"
+            raise RunFailure(
+                f"cannot write {what} in {self.run_dir}: {exc.strerror or exc}; {kept}"
+            ) from exc
+
     def _checkpoint(self, writer: HistoryWriter) -> None:
-        writer.sync()
-        path = checkpoint.save(
-            self.run_dir, self.progress, self.algorithm, self.config.run.keep_checkpoints
-        )
+        with self._writing(
+            f"checkpoint {checkpoint.path_for(self.run_dir, self.progress.generation).name}"
+        ):
+            writer.sync()
+            path = checkpoint.save(
+                self.run_dir, self.progress, self.algorithm, self.config.run.keep_checkpoints
+            )
         log.debug("checkpoint %s", path.name)
 
     def _save_champion(self) -> None:
@@ -219,7 +239,8 @@ class Session:
             "env": self.config.env.id,
             "algorithm": self.config.run.algorithm,
         }
-        store.save_champion(self.run_dir, p.champion, meta)
+        with self._writing(store.CHAMPION_FILE):
+            store.save_champion(self.run_dir, p.champion, meta)
 
 
 def execute(
@@ -244,7 +265,9 @@ def execute(
         ev = cfg.evaluation
         try:
             setup = Setup.from_config(cfg, info)
-            with Evaluator(setup, ev.backend, ev.workers, ev.chunks_per_worker) as evaluator:
+            with Evaluator(
+                setup, ev.backend, ev.workers, ev.chunks_per_worker, ev.chunk_timeout, ev.retries
+            ) as evaluator:
                 if stop is not None:
                     stop.on_emergency(evaluator.kill)
                 session = Session(cfg, run_dir, evaluator, reporters, stop)
@@ -254,7 +277,8 @@ def execute(
         except EnvFault as fault:
             logger.error("%s\n%s", fault, fault.traceback_text)
             raise
-        except UsageError:
+        except (UsageError, RunFailure) as failure:
+            logger.error("%s", failure)
             raise
         except Exception:
             logger.error("unexpected failure\n%s", traceback.format_exc())

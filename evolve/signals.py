@@ -9,6 +9,7 @@ import os
 import signal
 from collections.abc import Callable
 from types import FrameType
+from typing import Any
 
 
 class GracefulStop:
@@ -17,6 +18,7 @@ class GracefulStop:
     def __init__(self) -> None:
         self.signum: int | None = None
         self._emergency: list[Callable[[], None]] = []
+        self._previous: dict[int, Any] = {}
 
     @property
     def requested(self) -> bool:
@@ -33,10 +35,16 @@ class GracefulStop:
         """Run `callback` before exiting on a second signal."""
         self._emergency.append(callback)
 
-    def install(self) -> None:
-        """Handle SIGINT and SIGTERM in this (the main) process."""
-        signal.signal(signal.SIGINT, self._handle)
-        signal.signal(signal.SIGTERM, self._handle)
+    def __enter__(self) -> "GracefulStop":
+        """Handle SIGINT and SIGTERM in this (the main) process until the block ends."""
+        self._previous = {
+            s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)
+        }
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         if self.signum is None:

@@ -1,5 +1,9 @@
 """Small envs with known faults, registered for tests (`--env fake_envs:Name-v0`)."""
 
+import ctypes
+import os
+import signal
+import time
 from typing import Any
 
 import gymnasium as gym
@@ -64,3 +68,37 @@ gym.register(
     max_episode_steps=50,
     kwargs={"action_space": gym.spaces.MultiBinary(3)},
 )
+
+
+class Faulty(Counter):
+    """Counter that kills, segfaults or hangs the process stepping it, at step `at`.
+
+    With `marker` set, only the first process to get there faults (it creates the marker file);
+    without, every attempt faults.
+    """
+
+    def __init__(self, mode: str = "kill", at: int = 5, marker: str | None = None):
+        super().__init__(length=20)
+        self.mode, self.at, self.marker = mode, at, marker
+
+    def step(self, action: Any):
+        if self.t + 1 == self.at and self._first():
+            if self.mode == "kill":
+                os.kill(os.getpid(), signal.SIGKILL)
+            elif self.mode == "segv":
+                ctypes.string_at(0)
+            elif self.mode == "hang":
+                time.sleep(3600)
+        return super().step(action)
+
+    def _first(self) -> bool:
+        if self.marker is None:
+            return True
+        try:
+            os.close(os.open(self.marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            return False
+        return True
+
+
+gym.register("Faulty-v0", entry_point=Faulty, max_episode_steps=50)

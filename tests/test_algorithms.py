@@ -96,6 +96,18 @@ def test_ga_tournament_prefers_better_and_crossover_mixes_parents():
     assert np.mean(parents) > 35  # tournaments of 5 favour the top
 
 
-@pytest.mark.parametrize("bad", [{"elite": 5, "pop_size": 5}, {"truncation": 0.01, "pop_size": 10}])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"elite": 5, "pop_size": 5},
+        {"selection": "tournament", "tournament_size": 11, "pop_size": 10},
+    ],
+)
 def test_ga_settings_cross_checks(bad):
     assert GASettings(**bad).check()
+
+
+def test_truncation_keeps_at_least_one_parent():
+    assert GASettings(truncation=0.01, pop_size=10).parents == 1
+    assert GASettings(truncation=0.2, pop_size=100).parents == 20
+    assert not GASettings(tournament_size=50, pop_size=10).check()  # only checked for tournaments

@@ -11,12 +11,12 @@ import time
 
 import numpy as np
 import pytest
+from conftest import TESTS, run_cli
+from test_store import MARKER, planted_files
 
 import evolve
-from conftest import TESTS, run_cli
 from evolve import checkpoint, config, seeding
 from evolve.algorithms import ALGORITHMS
-from test_store import MARKER, planted_files
 
 RUN = [
     "--generations",

@@ -29,14 +29,17 @@ class GASettings:
     crossover: float = setting(0.0, low=0.0, high=1.0, doc="probability a child has two parents")
     init_std: float = setting(1.0, low=0.0, doc="std of the initial population's parameters")
 
+    @property
+    def parents(self) -> int:
+        """How many of the best breed under truncation selection (at least one)."""
+        return max(1, round(self.truncation * self.pop_size))
+
     def check(self) -> list[tuple[str, str]]:
-        """Cross-field problems as (key, message)."""
+        """Cross-field problems as (key, message); the message names the other key involved."""
         problems = []
         if self.elite >= self.pop_size:
             problems.append(("elite", f"must be less than pop_size ({self.pop_size})"))
-        if round(self.truncation * self.pop_size) < 1:
-            problems.append(("truncation", f"keeps no parent of {self.pop_size}"))
-        if self.tournament_size > self.pop_size:
+        if self.selection == "tournament" and self.tournament_size > self.pop_size:
             problems.append(("tournament_size", f"must be at most pop_size ({self.pop_size})"))
         return problems
 
@@ -70,7 +73,7 @@ class GeneticAlgorithm(Algorithm):
         s = self.settings
         if s.selection == "truncation":
             n_valid = int(np.isfinite(fitness).sum()) or len(order)
-            pool = order[: min(round(s.truncation * s.pop_size), n_valid)]
+            pool = order[: min(s.parents, n_valid)]
             return pool[self.rng.integers(len(pool), size=n)]
         entrants = self.rng.integers(s.pop_size, size=(n, s.tournament_size))
         rank = np.empty(s.pop_size, dtype=np.int64)

@@ -1,0 +1,192 @@
+"""Fault injection: dying, hanging and orphaned workers, full disks, unwritable directories."""
+
+import errno
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from conftest import TESTS, run_cli
+from test_cli import alive, children_of, one_line_error
+
+from evolve import cli, store
+
+RUN = [
+    "--env",
+    "fake_envs:Faulty-v0",
+    "--generations",
+    "3",
+    "--pop-size",
+    "12",
+    "--episodes",
+    "2",
+    "--workers",
+    "2",
+    "--set",
+    "run.eval_episodes=2",
+]
+
+
+def history(run_dir):
+    lines = (run_dir / "history.csv").read_text().splitlines()
+    return [",".join(c for i, c in enumerate(line.split(",")) if i != 3) for line in lines]
+
+
+@pytest.fixture(scope="module")
+def undisturbed(tmp_path_factory):
+    home = tmp_path_factory.mktemp("undisturbed")
+    marker = home / "already-faulted"
+    marker.touch()
+    result = run_cli(
+        "run",
+        *RUN,
+        "--set",
+        f"env.kwargs.marker='{marker}'",
+        "--set",
+        "env.kwargs.mode='kill'",
+        "--name",
+        "u",
+        cwd=home,
+    )
+    assert result.returncode == 0, result.stderr
+    return history(home / "populations" / "u")
+
+
+@pytest.mark.parametrize("mode", ["kill", "segv", "hang"])
+def test_a_worker_that_dies_or_hangs_once_is_replaced_and_results_are_identical(
+    tmp_path, undisturbed, mode
+):
+    marker = tmp_path / "faulted"
+    started = time.monotonic()
+    result = run_cli(
+        "run",
+        *RUN,
+        "--set",
+        f"env.kwargs.marker='{marker}'",
+        "--set",
+        f"env.kwargs.mode='{mode}'",
+        "--set",
+        "evaluation.chunk_timeout=3",
+        "--name",
+        "f",
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    assert marker.exists(), "the fault should have happened"
+    expected = {"kill": "SIGKILL", "segv": "SIGSEGV", "hang": "deadline"}[mode]
+    assert expected in result.stderr and "retrying" in result.stderr
+    assert history(tmp_path / "populations" / "f") == undisturbed
+    print(f"{mode}: recovered run took {time.monotonic() - started:.1f} s")
+
+
+@pytest.mark.parametrize("mode", ["kill", "hang"])
+def test_a_chunk_that_always_kills_its_worker_fails_after_bounded_retries(tmp_path, mode):
+    result = run_cli(
+        "run",
+        *RUN,
+        "--set",
+        f"env.kwargs.mode='{mode}'",
+        "--set",
+        "evaluation.chunk_timeout=1",
+        "--set",
+        "evaluation.retries=1",
+        "--name",
+        "always",
+        cwd=tmp_path,
+    )
+    assert result.returncode == 1
+    line = result.stderr.strip().splitlines()[-1]
+    assert line.startswith("evolve: error: generation 0: individuals ")
+    assert "failed 2 times on fake_envs:Faulty-v0" in line and "Traceback" not in result.stderr
+    run_dir = tmp_path / "populations" / "always"
+    assert (run_dir / "checkpoints" / "gen-000000.evolve").exists()  # the last checkpoint is intact
+    assert store.load(run_dir / "checkpoints" / "gen-000000.evolve", "checkpoint")
+
+
+def test_workers_exit_when_the_main_process_is_killed(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(TESTS))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "evolve",
+            "run",
+            "--generations",
+            "100000",
+            "--target",
+            "inf",
+            "--workers",
+            "2",
+            "--name",
+            "orphan",
+        ],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    history_path = tmp_path / "populations" / "orphan" / "history.csv"
+    deadline = time.time() + 30
+    while not (history_path.exists() and len(history_path.read_text().splitlines()) > 2):
+        assert time.time() < deadline
+        time.sleep(0.05)
+    workers = children_of(proc.pid)
+    assert len(workers) == 2
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    started = time.monotonic()
+    while [w for w in workers if alive(w)]:
+        assert time.monotonic() - started < 3, "workers outlived their parent"
+        time.sleep(0.05)
+    print(f"orphans gone {time.monotonic() - started:.2f} s after the parent's death")
+
+
+def test_full_disk_during_checkpointing_is_one_clear_error_and_keeps_the_last_checkpoint(
+    tmp_path, monkeypatch, capsys
+):
+    real_save = store.save
+
+    def failing_save(path, kind, arrays, meta):
+        if kind == "checkpoint" and meta["generation"] >= 4:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real_save(path, kind, arrays, meta)
+
+    monkeypatch.setattr(store, "save", failing_save)
+    code = cli.main(
+        [
+            "run",
+            "--generations",
+            "10",
+            "--pop-size",
+            "10",
+            "--episodes",
+            "2",
+            "--backend",
+            "serial",
+            "--checkpoint-every",
+            "2",
+            "--target",
+            "inf",
+            "--dir",
+            str(tmp_path),
+            "--name",
+            "full",
+        ]
+    )
+    assert code == 1
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert line == (
+        f"evolve: error: cannot write checkpoint gen-000004.evolve in {tmp_path / 'full'}: "
+        "No space left on device; gen-000002.evolve is intact"
+    )
+    monkeypatch.setattr(store, "save", real_save)
+    assert cli.main(["resume", "full", "--dir", str(tmp_path), "--quiet"]) == 0
+
+
+def test_unwritable_populations_directory_is_exit_2(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    line = one_line_error(run_cli("run", "--dir", str(blocker / "pops"), cwd=tmp_path))
+    assert "cannot create a run directory in" in line and "a-file" in line

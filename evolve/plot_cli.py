@@ -37,7 +37,9 @@ def add_commands(
         action="store_true",
         help="one curve (mean across seeds, +-1 std band) per group of runs differing only in seed",
     )
-    plot.add_argument("--out", help="output file: .png, .svg or .pdf (default: plots/NAME.png)")
+    plot.add_argument(
+        "--out", metavar="FILE", help="output file: .png, .svg or .pdf (default: plots/NAME.png)"
+    )
     plot.add_argument("--dir", default="populations", help="populations directory")
 
     rep = commands.add_parser(
@@ -46,11 +48,13 @@ def add_commands(
         description="Render the champion's greedy play of one episode headless to a GIF.",
     )
     rep.add_argument("name", metavar="NAME", help="run name")
-    rep.add_argument("--out", help="output .gif (default: plots/NAME.gif)")
+    rep.add_argument("--out", metavar="FILE.gif", help="output GIF (default: plots/NAME.gif)")
     rep.add_argument(
-        "--seed", type=int, default=0, help="episode seed, as for evaluate (default 0)"
+        "--seed", type=int, default=0, metavar="N", help="episode seed, as for evaluate (default 0)"
     )
-    rep.add_argument("--fps", type=float, help="frames per second (default: the env's own)")
+    rep.add_argument(
+        "--fps", type=float, metavar="N", help="frames per second (default: the env's own)"
+    )
     rep.add_argument("--dir", default="populations", help="populations directory")
     return {"plot": _cmd_plot, "replay": _cmd_replay}
 

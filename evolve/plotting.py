@@ -61,6 +61,7 @@ NEEDED = ("generation", "env_steps", "seconds", "best", "mean", "median", "std",
 # last: it reads poorly on white.
 PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#F0E442")
 BEST, MEAN, MEDIAN, HELDOUT, TARGET = "#D55E00", "#0072B2", "#009E73", "#000000", "#555555"
+THRESHOLD = ("#999999", "-.")  # the env's reward threshold, where it is not the target
 
 SIZE = (10.0, 5.625)  # inches: 16:9, a slide; 1500 x 844 pixels at the PNG resolution below
 PNG_DPI = 150
@@ -186,7 +187,7 @@ def _labels(runs: Sequence[RunHistory]) -> list[str]:
     labels = [f"{run.env_id} · {run.algorithm} · seed {run.seed}" for run in runs]
     if len(set(labels)) < len(labels):
         labels = [
-            f"{label} · {extra}" if extra else label
+            f"{label}\n{extra}" if extra else label
             for label, extra in zip(labels, _differences(runs), strict=True)
         ]
     if len(set(labels)) < len(labels):
@@ -205,20 +206,22 @@ def _threshold(env_id: str) -> float | None:
 
 def _reference_lines(ax: Axes, runs: Sequence[RunHistory]) -> list[Line2D]:
     """Horizontal lines at the runs' finite targets and their envs' reward thresholds."""
-    lines: dict[float, str] = {}
+    lines: dict[float, tuple[str, str]] = {}  # value -> (label, gid)
     for run in runs:
         threshold = _threshold(run.env_id)
         target = run.config.run.target
         if target is not None and math.isfinite(target):
             same = threshold is not None and threshold == target
-            lines.setdefault(target, f"target {target:g}" + (" (reward threshold)" if same else ""))
+            label = f"target {target:g}" + (" (reward threshold)" if same else "")
+            lines.setdefault(target, (label, "target"))
         if threshold is not None:
-            lines.setdefault(threshold, f"reward threshold {threshold:g}")
+            lines.setdefault(threshold, (f"reward threshold {threshold:g}", "threshold"))
     drawn = []
-    for value, label in sorted(lines.items(), reverse=True):
-        drawn.append(
-            ax.axhline(value, color=TARGET, linestyle=":", linewidth=1.5, label=label, gid="target")
-        )
+    for value, (label, gid) in sorted(lines.items(), reverse=True):
+        colour, dashes = (TARGET, ":") if gid == "target" else THRESHOLD
+        line = ax.axhline(value, color=colour, linestyle=dashes, linewidth=1.5, label=label)
+        line.set_gid(gid)
+        drawn.append(line)
     return drawn
 
 
@@ -430,11 +433,12 @@ def _aggregate(ax: Axes, runs: Sequence[RunHistory], x: str) -> str:
             gid=f"{tag}:best",
         )
         ax.plot(xs, mean_mean, color=colour, linewidth=1.3, linestyle="--", gid=f"{tag}:mean")
-        label = f"{base[k]} · {_seeds([run.seed for run in group])}"
-        if extras[k]:
-            label += f" · {extras[k]}"
+        what = f"mean of {len(group)} run{'s' * (len(group) > 1)}"
         handles.append((band, line))
-        labels.append(f"{label}\n(mean of {len(group)} run{'s' * (len(group) > 1)})")
+        labels.append(
+            f"{base[k]} · {_seeds([run.seed for run in group])}\n"
+            + (f"({what}; {extras[k]})" if extras[k] else f"({what})")
+        )
     handles.append(Patch(visible=False))
     labels.append("")
     handles.append((Patch(color="grey", alpha=0.3), Line2D([], [], color="black", linewidth=2.2)))
@@ -503,7 +507,7 @@ def figure(
     Returns:
         The matplotlib figure, sized for a slide. Its lines, bands and points carry gids
         `NAME:best`, `NAME:mean`, `NAME:median`, `NAME:band`, `NAME:eval_return` (`groupK:...` when
-        aggregated) and `target`, so that code can find them.
+        aggregated), `target` and `threshold`, so that code can find them.
 
     Raises:
         UsageError: no such run, an empty or malformed history, an unknown x axis.

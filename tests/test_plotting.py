@@ -163,8 +163,8 @@ def test_overlay_labels_that_would_clash_name_the_difference(tmp_path):
     b = write_run(tmp_path, "b", history_rows(3), sigma=0.05)
     legend = [t.get_text() for t in plotting.figure([a, b]).axes[0].get_legend().get_texts()]
     assert legend[:2] == [
-        "CartPole-v1 · ga · seed 0 · sigma=0.1",
-        "CartPole-v1 · ga · seed 0 · sigma=0.05",
+        "CartPole-v1 · ga · seed 0\nsigma=0.1",
+        "CartPole-v1 · ga · seed 0\nsigma=0.05",
     ]
 
 
@@ -210,8 +210,8 @@ def test_aggregate_groups_runs_that_differ_in_more_than_seed(tmp_path):
     fig = plotting.figure(dirs, aggregate=True)
     legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert legend[:2] == [
-        "CartPole-v1 · ga · seeds 0, 1 · sigma=0.1\n(mean of 2 runs)",
-        "CartPole-v1 · ga · seed 0 · sigma=0.3\n(mean of 1 run)",
+        "CartPole-v1 · ga · seeds 0, 1\n(mean of 2 runs; sigma=0.1)",
+        "CartPole-v1 · ga · seed 0\n(mean of 1 run; sigma=0.3)",
     ]
     assert np.array_equal(
         by_gid(fig, "group1:best").get_ydata(), column(history_rows(4, seed=2), "best")
@@ -345,3 +345,21 @@ def test_many_runs_get_distinct_colours(tmp_path):
         tuple(np.round(to_rgba(by_gid(fig, f"s{s}:best").get_color()), 4)) for s in range(11)
     }
     assert len(colours) == 11
+
+
+@pytest.mark.parametrize(
+    "target, lines",
+    [
+        ("475.0", {"target": 475.0}),
+        ("300.0", {"target": 300.0, "threshold": 475.0}),
+        ("inf", {"threshold": 475.0}),
+    ],
+)
+def test_target_and_reward_threshold_lines(tmp_path, target, lines):
+    fig = plotting.figure([write_run(tmp_path, "a", history_rows(3), target=target)])
+    drawn = {
+        line.get_gid(): line.get_ydata()[0]
+        for line in fig.axes[0].lines
+        if line.get_gid() in ("target", "threshold")
+    }
+    assert drawn == lines

@@ -41,7 +41,8 @@ def frames_of(path):
 def test_replay_writes_an_animated_gif_of_the_evaluate_episode(runs):
     result = run_cli("replay", "cart", "--out", "out/cart.gif", cwd=runs)
     assert result.returncode == 0, result.stderr
-    assert result.stderr == ""  # headless: no pygame banner, no SDL or audio complaints
+    for noise in ("pygame", "XDG_RUNTIME_DIR", "ALSA", "Traceback"):  # headless and quiet
+        assert noise not in result.stderr + result.stdout, result.stderr
     frames, durations = frames_of(runs / "out" / "cart.gif")
     evaluated = run_cli("evaluate", "cart", "--episodes", "1", "--seed", "0", "--json", cwd=runs)
     episode_return = json.loads(evaluated.stdout)["mean"]

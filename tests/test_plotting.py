@@ -312,7 +312,8 @@ def test_plot_of_a_real_run_in_progress(tmp_path):
         cwd=tmp_path,
         env=dict(os.environ, PYTHONPATH=str(TESTS)),
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     try:
         history = tmp_path / "populations" / "live" / "history.csv"
@@ -320,6 +321,7 @@ def test_plot_of_a_real_run_in_progress(tmp_path):
         while time.time() < deadline and not (
             history.exists() and len(history.read_text().splitlines()) > 3
         ):
+            assert proc.poll() is None, f"the run ended early: {proc.communicate()[1]}"
             time.sleep(0.05)
         fig = plotting.figure([tmp_path / "populations" / "live"], x="env_steps")
         ys = by_gid(fig, "live:best").get_ydata()
@@ -327,8 +329,9 @@ def test_plot_of_a_real_run_in_progress(tmp_path):
         result = run_cli("plot", "live", cwd=tmp_path)
         assert result.returncode == 0, result.stderr
     finally:
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=60)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=60)
 
 
 def test_a_run_with_one_generation_is_visible(tmp_path):

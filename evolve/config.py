@@ -127,6 +127,12 @@ class Sources:
         self.values[(section, key)] = value
         self.origins[(section, key)] = origin
 
+    def copy(self) -> "Sources":
+        """An independent copy."""
+        other = Sources()
+        other.values, other.origins = dict(self.values), dict(self.origins)
+        return other
+
     def add_table(self, table: dict[str, Any], origin: str) -> None:
         """Add a parsed TOML document: sections of keys."""
         for section, body in table.items():
@@ -232,6 +238,14 @@ def build(sources: Sources) -> Config:
             raise UsageError(
                 f"{origin}: unknown section [{section}] (known: {', '.join(SECTIONS)})"
             )
+    algorithm = sources.values.get(("run", "algorithm"), RunSection.algorithm)
+    if algorithm in ALGORITHMS:
+        defaults = ALGORITHMS[algorithm].config_defaults
+        sources = sources.copy()
+        for section, values in defaults.items():
+            for key, value in values.items():
+                if (section, key) not in sources.values:
+                    sources.set(section, key, value, f"{algorithm} defaults")
     built = {name: _build_section(name, cls, sources) for name, cls in SECTIONS.items()}
     return Config(
         run=built["run"],

@@ -12,7 +12,7 @@ import logging
 import os
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -23,7 +23,7 @@ from evolve.envs import EnvInfo
 from evolve.errors import RunFailure
 from evolve.policy import MLPActor, MLPLayout
 from evolve.pool import TaskLost, WorkerPool
-from evolve.rollout import Episodes, play
+from evolve.rollout import Episodes, Trajectory, play
 
 log = logging.getLogger("evolve.evaluation")
 
@@ -67,7 +67,8 @@ class Evaluation:
         lengths: `(P, E)` real transitions per episode.
         failed: `(P,)` True where a NaN/inf stopped the candidate.
         reasons: what failed each failed candidate, by index.
-
+        trajectories: the recorded episodes, when asked for (candidate-major).
+        sample_key: the key of the noise that sampled the actions (None: greedy).
     """
 
     fitness: np.ndarray
@@ -75,6 +76,8 @@ class Evaluation:
     lengths: np.ndarray
     failed: np.ndarray
     reasons: dict[int, str]
+    trajectories: list[Trajectory] = field(default_factory=list)
+    sample_key: int | None = None
 
     @property
     def env_steps(self) -> int:
@@ -92,13 +95,18 @@ class Worker:
         )
 
     def play(
-        self, params: np.ndarray, first: int, seeds: Sequence[int], sample_key: int | None
+        self,
+        params: np.ndarray,
+        first: int,
+        seeds: Sequence[int],
+        sample_key: int | None,
+        record: bool = False,
     ) -> Episodes:
         """Play a chunk of consecutive individuals starting at population index `first`."""
         start = time.perf_counter()
         ids = np.arange(first, first + len(params))
         actor = MLPActor(self.layout, params, ids=ids, sample_key=sample_key)
-        episodes = play(actor, self.lockstep, seeds)
+        episodes = play(actor, self.lockstep, seeds, record=record)
         log.debug(
             "pid %d: individuals %d-%d, %d steps in %.3f s",
             os.getpid(),
@@ -119,10 +127,10 @@ def _init_worker(setup: Setup) -> None:
 
 
 def _play_chunk(
-    params: np.ndarray, first: int, seeds: list[int], sample_key: int | None
+    params: np.ndarray, first: int, seeds: list[int], sample_key: int | None, record: bool
 ) -> Episodes:
     assert _worker is not None
-    return _worker.play(params, first, seeds, sample_key)
+    return _worker.play(params, first, seeds, sample_key, record)
 
 
 def chunk_bounds(n: int, chunks: int) -> list[tuple[int, int]]:
@@ -136,17 +144,19 @@ def chunk_bounds(n: int, chunks: int) -> list[tuple[int, int]]:
     return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 
-def _combine(parts: list[Episodes]) -> Evaluation:
+def _combine(parts: list[Episodes], sample_key: int | None) -> Evaluation:
     returns = np.concatenate([p.returns for p in parts])
     failed = np.concatenate([p.failed for p in parts])
     reasons: dict[int, str] = {}
+    trajectories: list[Trajectory] = []
     offset = 0
     for part in parts:
         reasons.update({offset + k: v for k, v in part.reasons.items()})
+        trajectories += [replace(t, individual=offset + t.individual) for t in part.trajectories]
         offset += len(part.failed)
     fitness = np.where(failed, np.nan, returns.mean(axis=1))
     lengths = np.concatenate([p.lengths for p in parts])
-    return Evaluation(fitness, returns, lengths, failed, reasons)
+    return Evaluation(fitness, returns, lengths, failed, reasons, trajectories, sample_key)
 
 
 class Evaluator:
@@ -195,8 +205,9 @@ class Evaluator:
         seeds: Sequence[int],
         sample_key: int | None = None,
         label: str = "evaluation",
+        record: bool = False,
     ) -> Evaluation:
-        """Fitness of each row of `params` over the episodes of `seeds`.
+        """Fitness of each row of `params` over the episodes of `seeds` (`record`: keep episodes).
 
         Raises:
             RunFailure: a chunk kept killing or hanging its worker (`label` names the occasion).
@@ -204,13 +215,13 @@ class Evaluator:
         params = np.ascontiguousarray(params, dtype=np.float32)
         bounds = chunk_bounds(len(params), self.chunks)
         if self._local is not None:
-            parts = [self._local.play(params[a:b], a, seeds, sample_key) for a, b in bounds]
-            return _combine(parts)
+            parts = [self._local.play(params[a:b], a, seeds, sample_key, record) for a, b in bounds]
+            return _combine(parts, sample_key)
         assert self._pool is not None
-        tasks = [(params[a:b], a, list(seeds), sample_key) for a, b in bounds]
+        tasks = [(params[a:b], a, list(seeds), sample_key, record) for a, b in bounds]
         deadline = self.deadline(max(b - a for a, b in bounds), len(seeds))
         try:
-            return _combine(self._pool.map(_play_chunk, tasks, deadline))
+            return _combine(self._pool.map(_play_chunk, tasks, deadline), sample_key)
         except TaskLost as lost:
             a, b = bounds[lost.index]
             raise RunFailure(

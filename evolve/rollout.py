@@ -30,6 +30,17 @@ class Actor(Protocol):
 
 
 @dataclass
+class Trajectory:
+    """One recorded episode: what the policy saw, did and got at each step."""
+
+    individual: int  # row in the rollout
+    episode: int  # index among the rollout's seeds (addresses the sampling noise, with the step)
+    obs: np.ndarray  # (T, obs_dim) float32, the observation each action answered
+    actions: np.ndarray  # (T,) or (T, k): the env actions
+    rewards: np.ndarray  # (T,) float64
+
+
+@dataclass
 class Episodes:
     """Outcome of a lockstep rollout.
 
@@ -38,17 +49,54 @@ class Episodes:
         lengths: `(P, E)` real transitions per episode.
         failed: `(P,)` True where a NaN/inf stopped the individual.
         reasons: what failed each failed individual, by row.
-
+        trajectories: with `record=True`, every episode, individual-major.
     """
 
     returns: np.ndarray
     lengths: np.ndarray
     failed: np.ndarray
     reasons: dict[int, str] = field(default_factory=dict)
+    trajectories: list[Trajectory] = field(default_factory=list)
 
 
-def play(actor: Actor, lockstep: Lockstep, seeds: Sequence[int]) -> Episodes:
-    """Play `len(seeds)` episodes for each of the actor's individuals, all in lockstep."""
+class _Recorder:
+    """Collects live slots' steps; splits them into per-episode trajectories at the end."""
+
+    def __init__(self) -> None:
+        self.slots: list[np.ndarray] = []
+        self.obs: list[np.ndarray] = []
+        self.actions: list[np.ndarray] = []
+        self.rewards: list[np.ndarray] = []
+
+    def add(
+        self, slots: np.ndarray, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray
+    ) -> None:
+        self.slots.append(slots)
+        self.obs.append(obs)
+        self.actions.append(actions)
+        self.rewards.append(rewards)
+
+    def trajectories(self, n_ind: int, n_ep: int) -> list[Trajectory]:
+        if not self.slots:
+            return []
+        slots = np.concatenate(self.slots)
+        order = np.argsort(slots, kind="stable")  # steps were added in time order
+        splits = np.cumsum(np.bincount(slots, minlength=n_ind * n_ep))[:-1]
+        obs, actions, rewards = (
+            np.split(np.concatenate(x)[order], splits)
+            for x in (self.obs, self.actions, self.rewards)
+        )
+        return [
+            Trajectory(slot // n_ep, slot % n_ep, obs[slot], actions[slot], rewards[slot])
+            for slot in range(n_ind * n_ep)
+        ]
+
+
+def play(actor: Actor, lockstep: Lockstep, seeds: Sequence[int], record: bool = False) -> Episodes:
+    """Play `len(seeds)` episodes for each of the actor's individuals, all in lockstep.
+
+    With `record`, every step's observation, action and reward is kept (for policy gradients).
+    """
     n_ind, n_ep = actor.n, len(seeds)
     obs = lockstep.reset([s for _ in range(n_ind) for s in seeds])
     grid = obs.reshape(n_ind, n_ep, -1).copy()
@@ -59,6 +107,7 @@ def play(actor: Actor, lockstep: Lockstep, seeds: Sequence[int]) -> Episodes:
     alive = np.ones((n_ind, n_ep), dtype=bool)  # by population row
     rows = np.arange(n_ind)  # population row of each grid row
     slots = np.arange(n_ind * n_ep)  # population slot of each live lockstep slot
+    recorder = _Recorder() if record else None
 
     def fail(bad_slots: np.ndarray, what: str, step: int) -> None:
         for slot in bad_slots:
@@ -89,7 +138,12 @@ def play(actor: Actor, lockstep: Lockstep, seeds: Sequence[int]) -> Episodes:
         if not slots.size:
             break
         live = alive[rows]
-        obs, rewards, done = lockstep.step(actions[live])
+        live_actions = actions[live]
+        if recorder is not None:
+            seen = grid[live]
+        obs, rewards, done = lockstep.step(live_actions)
+        if recorder is not None:
+            recorder.add(slots, seen, live_actions, rewards)
         step += 1
         returns.flat[slots] += rewards
         lengths.flat[slots] += 1
@@ -97,4 +151,5 @@ def play(actor: Actor, lockstep: Lockstep, seeds: Sequence[int]) -> Episodes:
         fail(slots[~np.isfinite(rewards)], "NaN/inf in the reward", step)
         grid[live] = obs
         end(done | failed[slots // n_ep])
-    return Episodes(returns, lengths, failed, reasons)
+    trajectories = recorder.trajectories(n_ind, n_ep) if recorder is not None else []
+    return Episodes(returns, lengths, failed, reasons, trajectories)

@@ -1,7 +1,8 @@
 """The loop every algorithm runs: ask -> evaluate -> tell -> record -> checkpoint -> report.
 
 The session owns the bookkeeping once for all algorithms: the generation counter, the champion
-(best valid training fitness so far; a tie goes to the newer), cumulative env steps, evaluations and
+(best valid training fitness so far, a tie going to the newer; for an algorithm that learns from
+episodes, its current policy), cumulative env steps, evaluations and
 seconds, the held-out evaluation that decides `--target`, the history row, the champion file,
 checkpoints and the reporters.
 """
@@ -84,10 +85,8 @@ class Session:
         self.reporters = reporters
         self.stop = stop
         cls = ALGORITHMS[config.run.algorithm]
-        n_params = evaluator.layout.n_params
-        self.algorithm = cls(
-            config.algorithm, n_params, seeding.algorithm_generator(config.run.seed)
-        )
+        rng = seeding.algorithm_generator(config.run.seed)
+        self.algorithm = cls(config.algorithm, evaluator.layout, rng)
         self.progress = Progress()
 
     def resume(self) -> None:
@@ -114,7 +113,8 @@ class Session:
     ) -> bool:
         best = int(ranking(fitness)[0])
         p = self.progress
-        if np.isnan(fitness[best]) or fitness[best] < p.champion_fitness:
+        current = self.algorithm.learns_from_episodes  # its champion is its current policy
+        if np.isnan(fitness[best]) or (fitness[best] < p.champion_fitness and not current):
             return False
         p.champion, p.champion_fitness = candidates[best].copy(), float(fitness[best])
         p.champion_generation, p.champion_evaluated, p.champion_eval_return = (
@@ -131,8 +131,11 @@ class Session:
         seeds = seeding.training_episode_seeds(
             run.seed, generation, self.config.evaluation.episodes
         )
-        key = seeding.sampling_key(run.seed, generation) if self.config.policy.stochastic else None
-        result = self.evaluator.evaluate(candidates, seeds, key, label=f"generation {generation}")
+        learns = self.algorithm.learns_from_episodes
+        sampled = learns or self.config.policy.stochastic
+        key = seeding.sampling_key(run.seed, generation) if sampled else None
+        label = f"generation {generation}"
+        result = self.evaluator.evaluate(candidates, seeds, key, label=label, record=learns)
         for index, reason in sorted(result.reasons.items()):
             log.warning(
                 "generation %d: individual %d failed on %s: %s",
@@ -141,7 +144,7 @@ class Session:
                 self.config.env.id,
                 reason,
             )
-        self.algorithm.tell(result.fitness)
+        self.algorithm.tell(result.fitness, result)
         p.env_steps += result.env_steps
         p.evaluations += len(candidates)
         changed = self._update_champion(generation, candidates, result.fitness)
@@ -168,7 +171,7 @@ class Session:
             seconds=p.seconds,
             failed=int(result.failed.sum()),
             eval_return=eval_return,
-            **statistics(result.fitness),
+            **statistics(result.returns.ravel() if learns else result.fitness),
         )
 
     def run(self) -> Outcome:

@@ -1,17 +1,22 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
-from evolve import config, seeding
+from evolve import config, envs, seeding
 from evolve.algorithms import ALGORITHMS
 from evolve.algorithms.ga import GASettings, GeneticAlgorithm
+from evolve.policy import BinaryHead, MLPLayout
+
+LAYOUT = MLPLayout((2, 2, 1), "tanh", BinaryHead())  # 9 parameters
 
 
-def make(name, seed=0, n_params=7, **settings):
-    cls = ALGORITHMS[name]
+def make(name, seed=0, layout=LAYOUT, **settings):
     base = config.build(config.Sources()).algorithms[name]
-    import dataclasses
-
-    return cls(dataclasses.replace(base, **settings), n_params, seeding.algorithm_generator(seed))
+    settings = {k: v for k, v in settings.items() if hasattr(base, k)}
+    return ALGORITHMS[name](
+        dataclasses.replace(base, **settings), layout, seeding.algorithm_generator(seed)
+    )
 
 
 def fitness_of(candidates):
@@ -19,15 +24,24 @@ def fitness_of(candidates):
 
 
 def test_contract_ask_shape_and_dtype(algorithm_name):
-    algo = make(algorithm_name, pop_size=12)
-    candidates = algo.ask()
-    assert candidates.shape == (12, 7) and candidates.dtype == np.float32
+    candidates = make(algorithm_name, pop_size=12).ask()
+    assert candidates.ndim == 2 and candidates.shape[1] == LAYOUT.n_params
+    assert candidates.dtype == np.float32 and np.isfinite(candidates).all()
 
 
-def test_contract_same_seed_same_sequence(algorithm_name):
+def test_contract_seeded_start(algorithm_name):
+    assert np.array_equal(make(algorithm_name).ask(), make(algorithm_name).ask())
+    assert not np.array_equal(make(algorithm_name).ask(), make(algorithm_name, seed=1).ask())
+
+
+FITNESS_ONLY = sorted(name for name, cls in ALGORITHMS.items() if not cls.learns_from_episodes)
+
+
+@pytest.mark.parametrize("name", FITNESS_ONLY)
+def test_same_seed_same_sequence(name):
     runs = []
     for _ in range(2):
-        algo = make(algorithm_name, pop_size=10)
+        algo = make(name, pop_size=10)
         seen = []
         for _ in range(5):
             candidates = algo.ask().copy()
@@ -35,14 +49,12 @@ def test_contract_same_seed_same_sequence(algorithm_name):
             algo.tell(fitness_of(candidates))
         runs.append(np.stack(seen))
     assert np.array_equal(runs[0], runs[1])
-    other = make(algorithm_name, seed=1, pop_size=10).ask()
-    assert not np.array_equal(other, runs[0][0])
 
 
-def test_contract_tolerates_failed_candidates(algorithm_name):
-    algo = make(algorithm_name, pop_size=10)
-    candidates = algo.ask()
-    fitness = fitness_of(candidates)
+@pytest.mark.parametrize("name", FITNESS_ONLY)
+def test_tolerates_failed_candidates(name):
+    algo = make(name, pop_size=10)
+    fitness = fitness_of(algo.ask())
     fitness[::2] = np.nan
     algo.tell(fitness)
     assert np.isfinite(algo.ask()).all()
@@ -50,25 +62,23 @@ def test_contract_tolerates_failed_candidates(algorithm_name):
     assert np.isfinite(algo.ask()).all()
 
 
-def test_contract_improves_on_a_smooth_problem(algorithm_name):
-    algo = make(algorithm_name, pop_size=40)
-    best = -np.inf
-    first = None
+@pytest.mark.parametrize("name", FITNESS_ONLY)
+def test_improves_on_a_smooth_problem(name):
+    algo = make(name, pop_size=40)
+    first = best = None
     for _ in range(30):
         candidates = algo.ask()
         fitness = fitness_of(candidates)
         first = fitness.max() if first is None else first
-        best = max(best, fitness.max())
+        best = fitness.max() if best is None else max(best, fitness.max())
         algo.tell(fitness)
     assert best > first
 
 
 def test_ga_keeps_elites_unchanged_and_breeds_only_from_the_truncated_best():
-    algo = GeneticAlgorithm(
-        GASettings(pop_size=10, elite=2, truncation=0.2, sigma=0.0),
-        3,
-        seeding.algorithm_generator(0),
-    )
+    layout = MLPLayout((1, 1), "tanh", BinaryHead())
+    settings = GASettings(pop_size=10, elite=2, truncation=0.2, sigma=0.0)
+    algo = GeneticAlgorithm(settings, layout, seeding.algorithm_generator(0))
     population = algo.ask().copy()
     fitness = np.arange(10, dtype=np.float64)
     fitness[9] = np.nan  # failed: never a parent, never an elite
@@ -83,15 +93,12 @@ def test_ga_tournament_prefers_better_and_crossover_mixes_parents():
     settings = GASettings(
         pop_size=50, elite=0, selection="tournament", tournament_size=5, sigma=0.0, crossover=1.0
     )
-    algo = GeneticAlgorithm(settings, 4, seeding.algorithm_generator(3))
+    layout = MLPLayout((3, 1), "tanh", BinaryHead())  # 4 parameters
+    algo = GeneticAlgorithm(settings, layout, seeding.algorithm_generator(3))
     population = algo.ask().copy()
-    fitness = np.arange(50, dtype=np.float64)
-    algo.tell(fitness)
+    algo.tell(np.arange(50, dtype=np.float64))
     children = algo.ask()
-    origin = {}
-    for i, row in enumerate(population):
-        for j, value in enumerate(row):
-            origin[(j, value)] = i
+    origin = {(j, v): i for i, row in enumerate(population) for j, v in enumerate(row)}
     parents = [origin[(j, v)] for row in children for j, v in enumerate(row)]
     assert np.mean(parents) > 35  # tournaments of 5 favour the top
 
@@ -111,3 +118,36 @@ def test_truncation_keeps_at_least_one_parent():
     assert GASettings(truncation=0.01, pop_size=10).parents == 1
     assert GASettings(truncation=0.2, pop_size=100).parents == 20
     assert not GASettings(tournament_size=50, pop_size=10).check()  # only checked for tournaments
+
+
+def test_algorithm_defaults_sit_below_files_and_flags():
+    sources = config.Sources()
+    sources.set("run", "algorithm", "reinforce", "--algo")
+    cfg = config.build(sources)
+    assert cfg.policy.hidden == (5,) and cfg.policy.activation == "elu"
+    assert cfg.evaluation.episodes == 10 and cfg.algorithm.discount == 0.95
+    assert cfg.algorithm.learning_rate == 0.01
+    sources.set("evaluation", "episodes", 3, "--episodes")
+    assert config.build(sources).evaluation.episodes == 3
+    assert config.build(config.Sources()).policy.hidden == (16,)  # the GA keeps the global default
+
+
+def test_reinforce_regenerates_the_box_samples_it_took():
+    from evolve.lockstep import open_lockstep
+    from evolve.policy import MLPActor
+    from evolve.rollout import play
+
+    info = envs.describe("Pendulum-v1")
+    head = envs.action_head(info, 0.3)
+    layout = MLPLayout((3, 5, 1), "elu", head)
+    algo = make("reinforce", layout=layout)
+    actor = MLPActor(layout, algo.ask(), sample_key=77)
+    episodes = play(actor, open_lockstep(info, 20, True), [1, 2], record=True)
+
+    class Recorded:
+        trajectories, sample_key = episodes.trajectories, 77
+
+    obs = np.concatenate([t.obs for t in episodes.trajectories])
+    taken = np.concatenate([t.actions for t in episodes.trajectories])
+    u = algo._box_samples(Recorded, obs)
+    np.testing.assert_allclose(head.greedy(u.astype(np.float32)), taken, atol=1e-5)

@@ -219,3 +219,24 @@ def test_signals_exit_with_their_code_and_leave_no_process(tmp_path, sig, code):
     assert proc.returncode == code, stderr
     time.sleep(0.5)
     assert not [w for w in workers if alive(w)]
+
+
+def test_reinforce_solves_cartpole_within_its_budget(tmp_path):
+    result = run_cli(
+        "run",
+        "--algo",
+        "reinforce",
+        "--seed",
+        "0",
+        "--max-env-steps",
+        "1500000",
+        "--name",
+        "pg",
+        cwd=tmp_path,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("solved: CartPole-v1 with reinforce")
+    config_text = (tmp_path / "populations" / "pg" / "config.toml").read_text()
+    assert "hidden = [5]" in config_text and 'activation = "elu"' in config_text
+    assert "discount = 0.95" in config_text and "episodes = 10" in config_text

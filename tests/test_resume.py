@@ -15,8 +15,7 @@ from conftest import TESTS, run_cli
 from test_store import MARKER, planted_files
 
 import evolve
-from evolve import checkpoint, config, seeding
-from evolve.algorithms import ALGORITHMS
+from evolve import checkpoint
 
 RUN = [
     "--generations",
@@ -245,29 +244,31 @@ def test_python_api_loads_config_history_and_champion(tmp_path):
 
 
 def test_algorithm_state_round_trip_through_a_checkpoint(tmp_path, algorithm_name):
-    cfg = config.build(config.Sources())
-    cls = ALGORITHMS[algorithm_name]
-    a = cls(cfg.algorithms[algorithm_name], 6, seeding.algorithm_generator(0))
-    a.tell(-np.abs(a.ask()).sum(axis=1))
+    from test_algorithms import LAYOUT, make
+
+    a = make(algorithm_name)
+    if not a.learns_from_episodes:
+        a.tell(-np.abs(a.ask()).sum(axis=1))
+    n = LAYOUT.n_params
     progress = checkpoint.Progress(
         generation=1,
         env_steps=10,
         evaluations=5,
         seconds=0.5,
-        champion=np.ones(6, dtype=np.float32),
+        champion=np.ones(n, dtype=np.float32),
         champion_fitness=3.0,
     )
     checkpoint.save(tmp_path, progress, a, keep=3)
-    b = cls(cfg.algorithms[algorithm_name], 6, seeding.algorithm_generator(99))
+    b = make(algorithm_name, seed=99)
     restored = checkpoint.restore_latest(tmp_path, b)
     assert (
         restored.generation == 1 and restored.env_steps == 10 and restored.champion_fitness == 3.0
     )
     assert np.array_equal(restored.champion, progress.champion)
     assert np.array_equal(a.ask(), b.ask())
-    a.tell(np.arange(a.ask().shape[0], dtype=float))
-    b.tell(np.arange(b.ask().shape[0], dtype=float))
-    assert np.array_equal(a.ask(), b.ask())
+    arrays_a, meta_a = a.state()
+    arrays_b, meta_b = b.state()
+    assert meta_a == meta_b and all(np.array_equal(arrays_a[k], arrays_b[k]) for k in arrays_a)
 
 
 def test_a_second_signal_exits_at_once_and_leaves_no_worker(tmp_path):

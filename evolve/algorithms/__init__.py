@@ -3,7 +3,10 @@
 from evolve.algorithms.base import Algorithm
 from evolve.algorithms.ga import GeneticAlgorithm
 from evolve.algorithms.random_search import RandomSearch
+from evolve.algorithms.reinforce import Reinforce
 
-ALGORITHMS: dict[str, type[Algorithm]] = {cls.name: cls for cls in (GeneticAlgorithm, RandomSearch)}
+ALGORITHMS: dict[str, type[Algorithm]] = {
+    cls.name: cls for cls in (GeneticAlgorithm, RandomSearch, Reinforce)
+}
 
 __all__ = ["ALGORITHMS", "Algorithm"]

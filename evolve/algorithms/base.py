@@ -5,9 +5,14 @@ once for every algorithm; an algorithm only proposes and learns.
 """
 
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
+
+from evolve.policy import MLPLayout
+
+if TYPE_CHECKING:
+    from evolve.evaluation import Evaluation
 
 
 class Algorithm(ABC):
@@ -15,10 +20,16 @@ class Algorithm(ABC):
 
     name: ClassVar[str]
     Settings: ClassVar[type[Any]]
+    #: True for algorithms that learn from the episodes themselves (sampled actions, recorded
+    #: trajectories, statistics over episode returns) rather than from fitness alone.
+    learns_from_episodes: ClassVar[bool] = False
+    #: Defaults this algorithm brings to other sections, below presets, files and flags.
+    config_defaults: ClassVar[dict[str, dict[str, Any]]] = {}
 
-    def __init__(self, settings: Any, n_params: int, rng: np.random.Generator) -> None:
+    def __init__(self, settings: Any, layout: MLPLayout, rng: np.random.Generator) -> None:
         self.settings = settings
-        self.n_params = n_params
+        self.layout = layout
+        self.n_params = layout.n_params
         self.rng = rng
 
     @abstractmethod
@@ -26,8 +37,11 @@ class Algorithm(ABC):
         """Candidates to evaluate: `(P, n_params)` float32."""
 
     @abstractmethod
-    def tell(self, fitness: np.ndarray) -> None:
-        """Learn from the candidates' fitness `(P,)`; NaN marks a failed candidate."""
+    def tell(self, fitness: np.ndarray, evaluation: "Evaluation | None" = None) -> None:
+        """Learn from the candidates' fitness `(P,)` (NaN marks a failed candidate).
+
+        `evaluation` is the whole evaluation, with recorded episodes for `learns_from_episodes`.
+        """
 
     def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Everything the next `ask` depends on: arrays, and JSON-able metadata (the RNG state)."""

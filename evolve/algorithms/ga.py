@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from evolve.algorithms.base import Algorithm, ranking
+from evolve.policy import MLPLayout
 from evolve.settings import setting
 
 
@@ -50,9 +51,9 @@ class GeneticAlgorithm(Algorithm):
     name = "ga"
     Settings = GASettings
 
-    def __init__(self, settings: GASettings, n_params: int, rng: np.random.Generator) -> None:
-        super().__init__(settings, n_params, rng)
-        shape = (settings.pop_size, n_params)
+    def __init__(self, settings: GASettings, layout: MLPLayout, rng: np.random.Generator) -> None:
+        super().__init__(settings, layout, rng)
+        shape = (settings.pop_size, self.n_params)
         self.population = (settings.init_std * rng.standard_normal(shape)).astype(np.float32)
 
     def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -81,7 +82,7 @@ class GeneticAlgorithm(Algorithm):
         winners = np.argmin(rank[entrants], axis=1)
         return entrants[np.arange(n), winners]
 
-    def tell(self, fitness: np.ndarray) -> None:
+    def tell(self, fitness: np.ndarray, evaluation: object = None) -> None:
         """Breed the next generation from this one's fitness."""
         s = self.settings
         order = ranking(fitness)

@@ -28,5 +28,5 @@ class RandomSearch(Algorithm):
         shape = (s.pop_size, self.n_params)
         return (s.init_std * self.rng.standard_normal(shape)).astype(np.float32)
 
-    def tell(self, fitness: np.ndarray) -> None:
+    def tell(self, fitness: np.ndarray, evaluation: object = None) -> None:
         """Nothing to learn: each generation is independent."""

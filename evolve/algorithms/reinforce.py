@@ -1,0 +1,105 @@
+"""REINFORCE (Williams 1992), as in the classic CartPole introduction: the gradient baseline.
+
+One generation is one iteration: play `evaluation.episodes` episodes with the stochastic policy,
+compute each action's discounted return, normalise the returns of all the iteration's episodes
+together into advantages, and step Adam up the mean of advantage * grad log pi(a|s). The
+mathematics, line by line against the textbook, is in `evolve.policy_gradient`.
+"""
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from evolve import noise
+from evolve import policy_gradient as pg
+from evolve.algorithms.base import Algorithm
+from evolve.policy import BoxHead, MLPLayout
+from evolve.settings import setting
+
+if TYPE_CHECKING:
+    from evolve.evaluation import Evaluation
+
+
+@dataclass(frozen=True)
+class ReinforceSettings:
+    """The `[reinforce]` section."""
+
+    learning_rate: float = setting(0.01, above=0.0, doc="Adam learning rate")
+    discount: float = setting(0.95, low=0.0, high=1.0, doc="discount factor of the returns")
+
+
+def glorot_uniform(layout: MLPLayout, rng: np.random.Generator) -> np.ndarray:
+    """Keras' default Dense initialisation: U(+-sqrt(6 / (fan_in + fan_out))) weights, zero biases."""
+    parts = []
+    for n_in, n_out in zip(layout.sizes[:-1], layout.sizes[1:], strict=True):
+        limit = np.sqrt(6.0 / (n_in + n_out))
+        parts += [rng.uniform(-limit, limit, n_in * n_out), np.zeros(n_out)]
+    return np.concatenate(parts)
+
+
+class Reinforce(Algorithm):
+    """Policy gradients on one MLP: a generation is an iteration of `episodes` sampled episodes."""
+
+    name = "reinforce"
+    Settings = ReinforceSettings
+    learns_from_episodes = True
+    config_defaults: ClassVar[dict[str, dict[str, Any]]] = {
+        "policy": {"hidden": [5], "activation": "elu"},
+        "evaluation": {"episodes": 10},
+        "run": {"generations": 1000},
+    }
+
+    def __init__(self, settings: ReinforceSettings, layout: MLPLayout, rng: np.random.Generator):
+        super().__init__(settings, layout, rng)
+        self.params = glorot_uniform(layout, rng)
+        self.adam = pg.Adam(self.n_params, lr=settings.learning_rate)
+
+    def ask(self) -> np.ndarray:
+        """The current policy, the one candidate of the iteration."""
+        return self.params.astype(np.float32)[None]
+
+    def tell(self, fitness: np.ndarray, evaluation: "Evaluation | None" = None) -> None:
+        """One policy-gradient step from the iteration's recorded episodes."""
+        assert evaluation is not None and evaluation.trajectories, "REINFORCE needs its episodes"
+        if evaluation.failed[0]:
+            return  # NaN/inf met: no usable gradient; the session has already warned
+        episodes = evaluation.trajectories
+        returns = [pg.discounted_returns(e.rewards, self.settings.discount) for e in episodes]
+        advantages = np.concatenate(pg.normalized_advantages(returns))
+        obs = np.concatenate([e.obs for e in episodes])
+        actions = np.concatenate([e.actions for e in episodes])
+        if isinstance(self.layout.head, BoxHead):
+            actions = self._box_samples(evaluation, obs)
+        gradient = pg.log_prob_gradient(self.layout, self.params, obs, actions, advantages)
+        self.params = self.adam.step(self.params, gradient)
+
+    def _box_samples(self, evaluation: "Evaluation", obs: np.ndarray) -> np.ndarray:
+        """The pre-tanh samples u = z + std * eps, eps regenerated from the counter-based noise."""
+        assert evaluation.sample_key is not None
+        head = self.layout.head
+        assert isinstance(head, BoxHead)
+        episode = np.concatenate([np.full(len(e.obs), e.episode) for e in evaluation.trajectories])
+        step = np.concatenate([np.arange(len(e.obs)) for e in evaluation.trajectories])
+        dims = np.arange(head.n_outputs)[None, :]
+        ids = np.zeros((len(step), 1), dtype=np.int64)
+        eps = noise.normal(evaluation.sample_key, ids, episode[:, None], step[:, None], dims)
+        return pg.forward(self.layout, self.params, obs).z + head.std * eps
+
+    def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Parameters, Adam moments and step count, and the RNG state."""
+        arrays, meta = super().state()
+        adam_arrays, adam_meta = self.adam.state()
+        arrays = {
+            **arrays,
+            "params": self.params,
+            **{f"adam_{k}": v for k, v in adam_arrays.items()},
+        }
+        return arrays, {**meta, "adam": adam_meta}
+
+    def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+        """Return to a saved state."""
+        super().restore(arrays, meta)
+        self.params = arrays["params"].astype(np.float64)
+        adam = {k.removeprefix("adam_"): v for k, v in arrays.items() if k.startswith("adam_")}
+        self.adam.restore(adam, meta["adam"])

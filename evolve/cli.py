@@ -14,7 +14,19 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from evolve import __version__, baselines, config, envs, plot_cli, results, rundir, seeding, store
+from evolve import (
+    __version__,
+    baselines,
+    compare,
+    config,
+    envs,
+    plot_cli,
+    plotting,
+    results,
+    rundir,
+    seeding,
+    store,
+)
 from evolve.algorithms import ALGORITHMS
 from evolve.errors import RunFailure, UsageError
 from evolve.evaluation import Setup
@@ -86,11 +98,25 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Handler]]:
     listing.add_argument("--dir", default="populations", help="populations directory")
     listing.add_argument("--json", action="store_true", help="print one JSON array")
 
+    cmp = commands.add_parser("compare", help="evolution vs gradients on the same env-step budget")
+    cmp.add_argument("--env", default="CartPole-v1", help="Gymnasium env id, or module:Id")
+    default_algos = ",".join(a for a in ("ga", "neat", "reinforce") if a in ALGORITHMS)
+    cmp.add_argument(
+        "--algos", default=default_algos, help=f"comma-separated (default {default_algos})"
+    )
+    cmp.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per algorithm")
+    cmp.add_argument("--max-env-steps", type=int, default=1_500_000, help="training budget per run")
+    cmp.add_argument("--workers", type=int, default=0, help="runs at a time (0: one per core)")
+    cmp.add_argument("--out", help="figure (default plots/compare-ENV.png)")
+    cmp.add_argument("--dir", default="populations", help="populations directory")
+    cmp.add_argument("--json", action="store_true", help="print the table as JSON")
+
     handlers: dict[str, Handler] = {
         "run": _cmd_run,
         "evaluate": _cmd_evaluate,
         "resume": _cmd_resume,
         "list": _cmd_list,
+        "compare": _cmd_compare,
         **plot_cli.add_commands(commands),
     }
     return parser, handlers
@@ -172,6 +198,27 @@ def _cmd_resume(args: argparse.Namespace) -> int:
             sources.set(*key, getattr(args, flag), f"--{flag}")
     cfg, info = config.resolve(config.build(sources), sources)
     return _execute(args, cfg, info, run_dir, resume=True)
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    algorithms = compare.check_algorithms(args.algos, list(ALGORITHMS))
+    for flag, value in (("--seeds", args.seeds), ("--max-env-steps", args.max_env_steps)):
+        if value < 1:
+            raise UsageError(f"{flag} {value}: must be >= 1")
+    if args.workers < 0:
+        raise UsageError(f"--workers {args.workers}: must be >= 0")
+    out = plotting.check_out(args.out or f"plots/compare-{args.env.split(':')[-1]}.png")
+    parent = Path(args.dir)
+    workers = args.workers or os.cpu_count() or 1
+    curves = compare.run_all(args.env, algorithms, args.seeds, args.max_env_steps, parent, workers)
+    rows = compare.table(curves)
+    plotting.save(compare.figure(curves, args.env, args.max_env_steps), out)
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        print(compare.format_table(rows))
+        print(f"figure: {out}; runs: {', '.join(c.job.name for c in curves)} in {parent}")
+    return 0
 
 
 def _cmd_list(args: argparse.Namespace) -> int:

@@ -1,0 +1,222 @@
+"""`evolve compare`: evolution and gradients on the same training env-step budget.
+
+Every (algorithm, seed) run gets the same `--max-env-steps` budget and a generation limit that
+never binds first; the runs are spread over worker processes (one run per worker at a time, each
+evaluating serially) and saved in the populations directory like any other run. The figure shows
+the held-out champion return against training env steps and against wall-clock seconds, the mean
+across seeds with a band of +-1 std, one colour per algorithm; a run that reached the target
+keeps its last held-out return to the end of the axis. The table gives, per algorithm, the env
+steps and seconds to reach the target (median over the seeds that reached it, and how many did)
+and the final held-out return (mean +- std over seeds).
+"""
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from evolve import config, plotting, rundir  # noqa: E402
+from evolve.envs import EnvInfo  # noqa: E402
+from evolve.errors import RunFailure, UsageError  # noqa: E402
+from evolve.pool import TaskLost, WorkerPool  # noqa: E402
+from evolve.results import read_history  # noqa: E402
+from evolve.session import execute  # noqa: E402
+
+#: Held-out evaluations every N generations, per algorithm: about as often in env steps.
+EVAL_EVERY = {"ga": 1, "random": 1, "neat": 1, "reinforce": 10}
+
+
+@dataclass(frozen=True)
+class Job:
+    """One (algorithm, seed) run of a comparison."""
+
+    algorithm: str
+    seed: int
+    name: str
+
+
+def _config(env_id: str, job: Job, budget: int) -> tuple[config.Config, EnvInfo]:
+    sources = config.load_source(None)
+    values = {
+        ("env", "id"): env_id,
+        ("run", "algorithm"): job.algorithm,
+        ("run", "seed"): job.seed,
+        ("run", "max_env_steps"): budget,
+        ("run", "generations"): 10**9,
+        ("run", "eval_every"): EVAL_EVERY.get(job.algorithm, 1),
+        ("evaluation", "backend"): "serial",
+    }
+    for (section, key), value in values.items():
+        sources.set(section, key, value, "evolve compare")
+    return config.resolve(config.build(sources), sources)
+
+
+def _noop() -> None:
+    pass
+
+
+def _run(env_id: str, job: Job, budget: int, parent: str) -> str:
+    cfg, info = _config(env_id, job, budget)
+    run_dir = rundir.create(Path(parent), job.name, job.name)
+    execute(cfg, info, run_dir)
+    return job.name
+
+
+@dataclass
+class Curve:
+    """One run's held-out returns with the training env steps and seconds they were measured at."""
+
+    job: Job
+    env_steps: np.ndarray
+    seconds: np.ndarray
+    returns: np.ndarray
+    target: float
+
+    def reached(self) -> int | None:
+        """Index of the first held-out return at or above the target."""
+        hits = np.flatnonzero(self.returns >= self.target)
+        return int(hits[0]) if hits.size else None
+
+
+def _curve(parent: Path, job: Job) -> Curve:
+    cfg = config.load_file(parent / job.name / rundir.CONFIG_FILE)
+    columns = read_history(parent / job.name)
+    rows = ~np.isnan(columns["eval_return"])
+    assert cfg.run.target is not None
+    return Curve(
+        job,
+        columns["env_steps"][rows],
+        columns["seconds"][rows],
+        columns["eval_return"][rows],
+        cfg.run.target,
+    )
+
+
+def run_all(
+    env_id: str, algorithms: list[str], seeds: int, budget: int, parent: Path, workers: int
+) -> list[Curve]:
+    """Run every (algorithm, seed) on the budget, `workers` runs at a time; their curves."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    short = rundir.default_name(env_id, "x", 0).split("-x-")[0]
+    jobs = [
+        Job(a, s, f"compare-{short}-{a}-s{s}-{stamp}") for a in algorithms for s in range(seeds)
+    ]
+    for job in jobs:  # fail fast on a bad env or algorithm, before any process starts
+        _config(env_id, job, budget)
+    pool = WorkerPool(min(workers, len(jobs)), _noop, retries=1)
+    try:
+        pool.map(_run, [(env_id, job, budget, str(parent)) for job in jobs], deadline=24 * 3600.0)
+    except TaskLost as lost:
+        raise RunFailure(f"compare: run {jobs[lost.index].name} failed: {lost.reason}") from lost
+    finally:
+        pool.close()
+    return [_curve(parent, job) for job in jobs]
+
+
+def _held(curve: Curve, x: str, grid: np.ndarray) -> np.ndarray:
+    """The curve's held-out return at each grid point: the latest one measured by then."""
+    xs = getattr(curve, x)
+    index = np.searchsorted(xs, grid, side="right") - 1
+    return np.where(index >= 0, curve.returns[np.maximum(index, 0)], np.nan)
+
+
+def figure(curves: list[Curve], env_id: str, budget: int) -> Figure:
+    """Held-out return against env steps and against seconds; mean across seeds +- 1 std."""
+    fig, axes = plt.subplots(1, 2, figsize=plotting.SIZE, sharey=True, layout="constrained")
+    algorithms = list(dict.fromkeys(c.job.algorithm for c in curves))
+    for ax, x, label, end in (
+        (
+            axes[0],
+            "env_steps",
+            "training env steps",
+            max(float(budget), *(float(c.env_steps.max(initial=0)) for c in curves)),
+        ),
+        (
+            axes[1],
+            "seconds",
+            "wall-clock seconds",
+            max(float(c.seconds.max(initial=0)) for c in curves),
+        ),
+    ):
+        grid = np.linspace(0.0, end, 300)
+        for colour, algorithm in zip(plotting.PALETTE, algorithms, strict=False):
+            group = [c for c in curves if c.job.algorithm == algorithm]
+            values = np.stack([_held(c, x, grid) for c in group])
+            with np.errstate(all="ignore"):
+                counted = (~np.isnan(values)).sum(axis=0)
+                mean = np.where(
+                    counted > 0, np.nanmean(np.where(counted > 0, values, 0), axis=0), np.nan
+                )
+                std = np.where(
+                    counted > 0, np.nanstd(np.where(counted > 0, values, 0), axis=0), np.nan
+                )
+            ax.plot(grid, mean, color=colour, label=f"{algorithm} ({len(group)} seeds)")
+            ax.fill_between(grid, mean - std, mean + std, color=colour, alpha=0.2, linewidth=0)
+        target = curves[0].target
+        if math.isfinite(target):
+            ax.axhline(target, color="#999999", linestyle="--", label=f"target {target:g}")
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("held-out champion return (mean over seeds, ±1 std)")
+    axes[0].legend(loc="lower right")
+    fig.suptitle(f"{env_id}: evolution vs gradients on {budget:,} training env steps")
+    return fig
+
+
+def table(curves: list[Curve]) -> list[dict[str, Any]]:
+    """Per algorithm: steps and seconds to the target, seeds that reached it, final return.
+
+    Steps and seconds are medians over the seeds that reached the target; the final held-out
+    return is the mean and std over seeds of each run's last held-out return.
+    """
+    rows = []
+    for algorithm in dict.fromkeys(c.job.algorithm for c in curves):
+        group = [c for c in curves if c.job.algorithm == algorithm]
+        hits = [(c.env_steps[i], c.seconds[i]) for c in group if (i := c.reached()) is not None]
+        final = np.array([c.returns[-1] for c in group if c.returns.size])
+        rows.append(
+            {
+                "algorithm": algorithm,
+                "reached": f"{len(hits)}/{len(group)}",
+                "env_steps_to_target": float(np.median([h[0] for h in hits])) if hits else None,
+                "seconds_to_target": float(np.median([h[1] for h in hits])) if hits else None,
+                "final_mean": float(final.mean()) if final.size else None,
+                "final_std": float(final.std()) if final.size else None,
+            }
+        )
+    return rows
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    """The table as aligned text (Markdown-compatible)."""
+    lines = [
+        "| algorithm | reached target | env steps to target (median) | seconds to target (median) "
+        "| final held-out return |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        steps = "-" if r["env_steps_to_target"] is None else f"{r['env_steps_to_target']:,.0f}"
+        secs = "-" if r["seconds_to_target"] is None else f"{r['seconds_to_target']:.1f}"
+        final = "-" if r["final_mean"] is None else f"{r['final_mean']:.1f} ± {r['final_std']:.1f}"
+        lines.append(f"| {r['algorithm']} | {r['reached']} | {steps} | {secs} | {final} |")
+    return "\n".join(lines)
+
+
+def check_algorithms(text: str, known: list[str]) -> list[str]:
+    """Parse `--algos a,b,c`; one line naming an unknown one."""
+    names = [a.strip() for a in text.split(",") if a.strip()]
+    unknown = [a for a in names if a not in known]
+    if not names or unknown:
+        raise UsageError(
+            f"--algos {text}: unknown algorithm {', '.join(unknown) or '(none)'} "
+            f"(known: {', '.join(known)})"
+        )
+    return list(dict.fromkeys(names))

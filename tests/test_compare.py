@@ -1,0 +1,41 @@
+import json
+
+from conftest import run_cli
+
+
+def test_compare_end_to_end_on_a_tiny_budget(tmp_path):
+    result = run_cli(
+        "compare",
+        "--algos",
+        "ga,reinforce",
+        "--seeds",
+        "2",
+        "--max-env-steps",
+        "3000",
+        "--out",
+        "cmp.svg",
+        "--json",
+        cwd=tmp_path,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr
+    rows = json.loads(result.stdout)
+    assert [r["algorithm"] for r in rows] == ["ga", "reinforce"]
+    assert all(r["reached"].endswith("/2") and r["final_mean"] is not None for r in rows)
+    assert (tmp_path / "cmp.svg").stat().st_size > 1000
+    runs = sorted(p.name for p in (tmp_path / "populations").iterdir())
+    assert len(runs) == 4 and all(name.startswith("compare-cartpole-v1-") for name in runs)
+    for name in runs:
+        history = (tmp_path / "populations" / name / "history.csv").read_text().splitlines()
+        last_steps = int(history[-1].split(",")[1])
+        assert (
+            last_steps >= 3000
+        )  # each run used its whole budget (the last generation may overshoot)
+
+
+def test_compare_refuses_unknown_algorithms(tmp_path):
+    result = run_cli("compare", "--algos", "ga,cmaes", cwd=tmp_path)
+    assert result.returncode == 2
+    assert result.stderr.strip() == (
+        "evolve: error: --algos ga,cmaes: unknown algorithm cmaes (known: ga, random, reinforce)"
+    )

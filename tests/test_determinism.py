@@ -41,6 +41,7 @@ CASES = {
         "evaluation.episodes=2",
         "env.max_episode_steps=120",
         "run.eval_episodes=2",
+        "run.target=inf",
     ],
     "Pendulum-stochastic": [
         "env.id=Pendulum-v1",

@@ -5,6 +5,7 @@ python benchmarks/checkpoint_io.py --smoke    # tiny, for CI
 """
 
 import argparse
+import math
 import statistics
 import tempfile
 import time
@@ -14,6 +15,15 @@ import numpy as np
 
 from evolve import checkpoint, seeding
 from evolve.algorithms.ga import GASettings, GeneticAlgorithm
+from evolve.policy import CategoricalHead, MLPLayout
+
+
+def linear_layout(n_params: int) -> MLPLayout:
+    """A one-layer MLP of exactly `n_params` parameters (k - 1 inputs, k outputs, k * k = n)."""
+    k = math.isqrt(n_params)
+    if k * k != n_params:
+        raise SystemExit(f"--params {n_params}: must be a perfect square")
+    return MLPLayout((k - 1, k), "tanh", CategoricalHead(k))
 
 
 def main() -> None:
@@ -26,10 +36,10 @@ def main() -> None:
     if args.smoke:
         args.pop_size, args.params, args.repeats = 10, 100, 1
     rng = seeding.algorithm_generator(0)
-    algo = GeneticAlgorithm(GASettings(pop_size=args.pop_size), args.params, rng)
-    progress = checkpoint.Progress(
-        generation=1, champion=algo.population[0].copy(), champion_fitness=1.0
-    )
+    layout = linear_layout(args.params)
+    algo = GeneticAlgorithm(GASettings(pop_size=args.pop_size), layout, rng)
+    champion = {"params": algo.population[0].copy()}
+    progress = checkpoint.Progress(generation=1, champion=champion, champion_fitness=1.0)
     saves, loads = [], []
     with tempfile.TemporaryDirectory(dir=".") as tmp:
         run_dir = Path(tmp)
@@ -37,7 +47,7 @@ def main() -> None:
             start = time.perf_counter()
             path = checkpoint.save(run_dir, progress, algo, keep=1)
             saves.append(time.perf_counter() - start)
-            other = GeneticAlgorithm(GASettings(pop_size=args.pop_size), args.params, rng)
+            other = GeneticAlgorithm(GASettings(pop_size=args.pop_size), layout, rng)
             start = time.perf_counter()
             checkpoint.restore_latest(run_dir, other)
             loads.append(time.perf_counter() - start)

@@ -32,7 +32,7 @@ def main() -> None:
     sources.set("ga", "pop_size", args.pop_size, "--pop-size")
     cfg, info = config.resolve(config.build(sources))
     setup = Setup.from_config(cfg, info)
-    algo = ALGORITHMS["ga"](cfg.algorithm, setup.layout().n_params, seeding.algorithm_generator(0))
+    algo = ALGORITHMS["ga"](cfg.algorithm, setup.layout(), seeding.algorithm_generator(0))
     print(
         f"{args.env}: population {args.pop_size} x {args.episodes} episodes, {args.workers} workers"
     )

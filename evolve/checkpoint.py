@@ -37,7 +37,7 @@ class Progress:
     env_steps: int = 0
     evaluations: int = 0
     seconds: float = 0.0
-    champion: np.ndarray | None = None
+    champion: dict[str, np.ndarray] | None = None  # the champion file's arrays
     champion_fitness: float = -math.inf
     champion_generation: int = -1
     champion_evaluated: bool = False
@@ -54,8 +54,8 @@ def save(run_dir: Path, progress: Progress, algorithm: Algorithm, keep: int) -> 
     """Write the checkpoint of `progress` and `algorithm`, then drop all but the newest `keep`."""
     arrays, algo_meta = algorithm.state()
     all_arrays = {f"algorithm.{k}": v for k, v in arrays.items()}
-    if progress.champion is not None:
-        all_arrays["champion"] = progress.champion
+    for name, array in (progress.champion or {}).items():
+        all_arrays[f"champion.{name}"] = array
     meta: dict[str, Any] = {
         "generation": progress.generation,
         "env_steps": progress.env_steps,
@@ -93,9 +93,9 @@ def _read(path: Path, algorithm: Algorithm) -> Progress:
             raise store.CorruptFile(
                 f"{path}: a checkpoint of {meta['algorithm']}, not {algorithm.name}"
             )
-        champion = arrays.get("champion")
-        if champion is not None and champion.shape != (algorithm.n_params,):
-            raise store.CorruptFile(f"{path}: champion has {champion.size} parameters")
+        champion = {
+            k.removeprefix("champion."): v for k, v in arrays.items() if k.startswith("champion.")
+        }
         algo_arrays = {
             k.removeprefix("algorithm."): v for k, v in arrays.items() if k.startswith("algorithm.")
         }
@@ -106,7 +106,7 @@ def _read(path: Path, algorithm: Algorithm) -> Progress:
             env_steps=int(meta["env_steps"]),
             evaluations=int(meta["evaluations"]),
             seconds=float(meta["seconds"]),
-            champion=champion,
+            champion=champion or None,
             champion_fitness=-math.inf if fitness is None else float(fitness),
             champion_generation=int(meta["champion_generation"]),
             champion_evaluated=bool(meta["champion_evaluated"]),

@@ -25,13 +25,11 @@ from evolve import (
     results,
     rundir,
     seeding,
-    store,
 )
 from evolve.algorithms import ALGORITHMS
 from evolve.errors import RunFailure, UsageError
 from evolve.evaluation import Setup
 from evolve.lockstep import open_lockstep
-from evolve.policy import MLPActor
 from evolve.progress import ProgressLine
 from evolve.rollout import play
 from evolve.session import Reporter, execute
@@ -259,9 +257,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         cfg, info = config.resolve(config.load_file(run_dir / rundir.CONFIG_FILE))
         if args.env is not None and args.env != cfg.env.id:
             raise UsageError(f"--env {args.env}: run {args.name} was evolved on {cfg.env.id}")
-        setup = Setup.from_config(cfg, info)
-        params, _ = store.load_champion(run_dir, setup.layout().n_params)
-        actor = MLPActor(setup.layout(), params[None])
+        actor = Setup.from_config(cfg, info).champion_actor(run_dir)
         max_steps = cfg.env.max_episode_steps
         label = f"champion of {args.name}"
     seeds = seeding.evaluate_episode_seeds(args.seed, args.episodes)

@@ -187,9 +187,15 @@ def _coerce(value: Any, kind: Any, meta: dict[str, Any]) -> tuple[Any, str | Non
             return value, f"must be one of {', '.join(meta['choices'])}"
         return value, None
     if typing.get_origin(kind) is tuple:
+        item_kind = typing.get_args(kind)[0]
+        what = "integers" if item_kind is int else "strings"
         if not isinstance(value, list):
-            return value, "must be a list of integers"
+            return value, f"must be a list of {what}"
         for item in value:
+            if item_kind is str:
+                if not isinstance(item, str):
+                    return value, "must be a list of strings"
+                continue
             if isinstance(item, bool) or not isinstance(item, int):
                 return value, "must be a list of integers"
             message = _check_number(item, meta)
@@ -341,6 +347,7 @@ def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, Env
         config = config.replace("env", max_episode_steps=info.max_episode_steps or 1000)
     if config.evaluation.workers == 0:
         config = config.replace("evaluation", workers=os.cpu_count() or 1)
+    config = ALGORITHMS[config.run.algorithm].resolve_config(config, info, origins)
     return config, info
 
 

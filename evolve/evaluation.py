@@ -13,17 +13,19 @@ import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from evolve import envs, lockstep
+from evolve import envs, lockstep, neat_heads, store
 from evolve.config import Config
 from evolve.envs import EnvInfo
 from evolve.errors import RunFailure
+from evolve.neat_network import CompiledGenome, NEATActor, NEATNetworks
 from evolve.policy import MLPActor, MLPLayout
 from evolve.pool import TaskLost, WorkerPool
-from evolve.rollout import Episodes, Trajectory, play
+from evolve.rollout import Actor, Episodes, Trajectory, play
 
 log = logging.getLogger("evolve.evaluation")
 
@@ -38,6 +40,7 @@ class Setup:
     activation: str
     action_std: float
     vector_env: bool
+    neat_outputs: int = 0  # > 0: candidates are compiled NEAT genomes with that many outputs
 
     @classmethod
     def from_config(cls, cfg: Config, info: EnvInfo) -> "Setup":
@@ -49,12 +52,54 @@ class Setup:
             activation=cfg.policy.activation,
             action_std=cfg.policy.action_std,
             vector_env=cfg.evaluation.vector_env,
+            neat_outputs=cfg.algorithm.outputs if cfg.run.algorithm == "neat" else 0,
         )
 
     def layout(self) -> MLPLayout:
-        """The MLP layout for this env."""
+        """The MLP layout for this env (for NEAT: only its input and output sizes and head)."""
+        if self.neat_outputs:
+            head = neat_heads.neat_head(self.info.action_space, self.neat_outputs, self.action_std)
+            return MLPLayout((self.info.obs_dim, head.n_outputs), self.activation, head)
         head = envs.action_head(self.info, self.action_std)
         return MLPLayout((self.info.obs_dim, *self.hidden, head.n_outputs), self.activation, head)
+
+    def actor(
+        self, candidates: Any, ids: np.ndarray | None = None, sample_key: int | None = None
+    ) -> Actor:
+        """The lockstep actor of a batch of candidates (MLP parameter rows or compiled genomes)."""
+        layout = self.layout()
+        if self.neat_outputs:
+            return NEATActor(NEATNetworks(candidates), layout.head, ids, sample_key)
+        return MLPActor(layout, candidates, ids=ids, sample_key=sample_key)
+
+    def champion_arrays(self, candidates: Any, index: int) -> dict[str, np.ndarray]:
+        """Candidate `index` as the arrays of a champion file."""
+        if self.neat_outputs:
+            return dict(candidates[index].to_arrays())
+        return {"params": np.array(candidates[index], dtype=np.float32)}
+
+    def champion_actor(self, run_dir: Path) -> Actor:
+        """The saved champion of a run, as a greedy actor; `UsageError` naming a bad file."""
+        arrays, _ = store.load_champion(run_dir)
+        try:
+            return self.actor(self.champion_candidates(arrays))
+        except (KeyError, ValueError) as exc:
+            raise store.CorruptFile(f"{run_dir / store.CHAMPION_FILE}: {exc}") from exc
+
+    def champion_candidates(self, arrays: dict[str, np.ndarray]) -> Any:
+        """A batch of one candidate from champion arrays; `ValueError` if they do not fit."""
+        if self.neat_outputs:
+            genome = CompiledGenome.from_arrays(arrays)
+            if genome.n_outputs != self.neat_outputs:
+                raise ValueError(
+                    f"a network of {genome.n_outputs} outputs, not {self.neat_outputs}"
+                )
+            return [genome]
+        params = arrays.get("params")
+        n_params = self.layout().n_params
+        if params is None or params.dtype != np.float32 or params.shape != (n_params,):
+            raise ValueError(f"not a parameter vector of {n_params} float32 values")
+        return params[None]
 
 
 @dataclass
@@ -89,23 +134,23 @@ class Worker:
     """Envs and the policy layout of one process, built once and reused for every chunk."""
 
     def __init__(self, setup: Setup) -> None:
-        self.layout = setup.layout()
+        self.setup = setup
         self.lockstep = lockstep.open_lockstep(
             setup.info, setup.max_episode_steps, setup.vector_env
         )
 
     def play(
         self,
-        params: np.ndarray,
+        params: Any,
         first: int,
         seeds: Sequence[int],
         sample_key: int | None,
         record: bool = False,
     ) -> Episodes:
-        """Play a chunk of consecutive individuals starting at population index `first`."""
+        """Play a chunk of consecutive candidates starting at population index `first`."""
         start = time.perf_counter()
         ids = np.arange(first, first + len(params))
-        actor = MLPActor(self.layout, params, ids=ids, sample_key=sample_key)
+        actor = self.setup.actor(params, ids=ids, sample_key=sample_key)
         episodes = play(actor, self.lockstep, seeds, record=record)
         log.debug(
             "pid %d: individuals %d-%d, %d steps in %.3f s",
@@ -127,7 +172,7 @@ def _init_worker(setup: Setup) -> None:
 
 
 def _play_chunk(
-    params: np.ndarray, first: int, seeds: list[int], sample_key: int | None, record: bool
+    params: Any, first: int, seeds: list[int], sample_key: int | None, record: bool
 ) -> Episodes:
     assert _worker is not None
     return _worker.play(params, first, seeds, sample_key, record)
@@ -201,7 +246,7 @@ class Evaluator:
 
     def evaluate(
         self,
-        params: np.ndarray,
+        params: Any,
         seeds: Sequence[int],
         sample_key: int | None = None,
         label: str = "evaluation",
@@ -212,7 +257,8 @@ class Evaluator:
         Raises:
             RunFailure: a chunk kept killing or hanging its worker (`label` names the occasion).
         """
-        params = np.ascontiguousarray(params, dtype=np.float32)
+        if isinstance(params, np.ndarray):
+            params = np.ascontiguousarray(params, dtype=np.float32)
         bounds = chunk_bounds(len(params), self.chunks)
         if self._local is not None:
             parts = [self._local.play(params[a:b], a, seeds, sample_key, record) for a, b in bounds]

@@ -7,6 +7,7 @@ empty cell means "not measured" (e.g. `eval_return` on generations without a hel
 import csv
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import astuple, dataclass, fields
 from pathlib import Path
 from typing import TextIO
@@ -73,20 +74,20 @@ def _cell(value: object) -> str:
     return str(value)
 
 
-class HistoryWriter:
-    """Appends rows to a run's `history.csv`, writing the header first if the file is new."""
+class CsvAppender:
+    """Appends rows to a CSV file, writing the header first if the file is new; flushes each row."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, header: Sequence[str]) -> None:
         new = not path.exists() or path.stat().st_size == 0
         self._file: TextIO = open(path, "a", newline="")
         self._csv = csv.writer(self._file)
         if new:
-            self._csv.writerow(COLUMNS)
+            self._csv.writerow(header)
             self._file.flush()
 
-    def append(self, row: Row) -> None:
-        """Write one row and flush it, so readers see it while the run goes on."""
-        self._csv.writerow([_cell(v) for v in astuple(row)])
+    def append(self, *rows: Sequence[object]) -> None:
+        """Write rows and flush them, so readers see them while the run goes on."""
+        self._csv.writerows([[_cell(v) for v in row] for row in rows])
         self._file.flush()
 
     def sync(self) -> None:
@@ -98,17 +99,43 @@ class HistoryWriter:
         self._file.close()
 
 
+class HistoryWriter(CsvAppender):
+    """`history.csv`: the standard columns, then the algorithm's own (e.g. NEAT's `species`)."""
+
+    def __init__(self, path: Path, extra: Sequence[str] = ()) -> None:
+        super().__init__(path, (*COLUMNS, *extra))
+        self.extra = tuple(extra)
+
+    def write(self, row: Row, values: dict[str, object] | None = None) -> None:
+        """Append one generation's row with the values of the extra columns."""
+        values = values or {}
+        self.append([*astuple(row), *(values.get(c) for c in self.extra)])
+
+
 def read(path: Path) -> list[dict[str, str]]:
     """The rows of a history file as dicts of strings (header keys)."""
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
 
 
-def truncate(path: Path, rows: int) -> None:
-    """Keep the header and the first `rows` rows (a resume drops what it will compute again)."""
+def truncate(path: Path, generations: int, expect_rows: int | None = None) -> None:
+    """Keep the header and the rows of generations before `generations`.
+
+    A resume computes the rest again. With `expect_rows`, a file holding fewer such rows is a
+    `UsageError`.
+    """
+    if not path.exists() and not expect_rows:
+        return
     with open(path, newline="") as f:
         lines = f.read().splitlines(keepends=True)
-    kept = lines[: rows + 1]
-    if len(kept) < rows + 1 or not kept[-1].endswith("\n"):
-        raise UsageError(f"{path}: has fewer than the {rows} rows its checkpoint expects")
+    kept = lines[:1]
+    for line in lines[1:]:
+        if not line.endswith("\n"):
+            break  # a row cut short by a crash
+        cell = line.split(",", 1)[0]
+        if not cell.isdigit() or int(cell) >= generations:
+            break
+        kept.append(line)
+    if expect_rows is not None and len(kept) - 1 < expect_rows:
+        raise UsageError(f"{path}: has fewer than the {expect_rows} rows its checkpoint expects")
     atomic_write(path, "".join(kept).encode())

@@ -20,11 +20,10 @@ import numpy as np
 from matplotlib import font_manager
 from PIL import Image, ImageDraw, ImageFont
 
-from evolve import config, envs, rundir, seeding, store
+from evolve import config, envs, rundir, seeding
 from evolve.envs import EnvInfo
 from evolve.errors import EnvFault, UsageError
 from evolve.evaluation import Setup
-from evolve.policy import MLPActor
 
 HEADER = 60  # pixels of the two-line text strip above each frame
 HOLD_SECONDS = 1.5  # how long the last frame stays before the GIF loops
@@ -123,9 +122,7 @@ def record(run_dir: Path, seed: int = 0, on_frame: FrameSink | None = None) -> R
     if seed < 0:
         raise UsageError(f"--seed {seed}: must be >= 0")
     cfg, info = config.resolve(config.load_file(run_dir / rundir.CONFIG_FILE))
-    layout = Setup.from_config(cfg, info).layout()
-    params, _ = store.load_champion(run_dir, layout.n_params)
-    actor = MLPActor(layout, params[None])
+    actor = Setup.from_config(cfg, info).champion_actor(run_dir)
     episode_seed = seeding.evaluate_episode_seeds(seed, 1)[0]
     _headless()
     _check_renders(info, cfg.env.max_episode_steps)

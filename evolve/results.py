@@ -15,20 +15,18 @@ from typing import Any
 
 import numpy as np
 
-from evolve import config, history, rundir, store
+from evolve import config, history, rundir
 from evolve.config import Config
 from evolve.envs import EnvInfo
 from evolve.errors import UsageError
 from evolve.evaluation import Setup
-from evolve.policy import MLPActor
 
 
 class Policy:
     """A saved champion as a function of observations (greedy actions)."""
 
-    def __init__(self, setup: Setup, params: np.ndarray) -> None:
-        self.params = params
-        self._actor = MLPActor(setup.layout(), params[None])
+    def __init__(self, setup: Setup, run_dir: Path) -> None:
+        self._actor = setup.champion_actor(run_dir)
         self._obs_dim = setup.info.obs_dim
 
     def __call__(self, observation: Any) -> Any:
@@ -64,9 +62,7 @@ class Run:
 
     def champion(self) -> Policy:
         """The best individual so far, as a policy callable on observations."""
-        setup = Setup.from_config(self.config, self.env)
-        params, _ = store.load_champion(self.path, setup.layout().n_params)
-        return Policy(setup, params)
+        return Policy(Setup.from_config(self.config, self.env), self.path)
 
 
 def _float(cell: str) -> float:

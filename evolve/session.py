@@ -25,10 +25,14 @@ from evolve.config import Config
 from evolve.envs import EnvInfo
 from evolve.errors import EnvFault, RunFailure, UsageError
 from evolve.evaluation import Evaluator, Setup
-from evolve.history import HistoryWriter, Row, statistics
+from evolve.history import CsvAppender, HistoryWriter, Row, statistics
 from evolve.signals import GracefulStop
 
 log = logging.getLogger("evolve.session")
+
+HISTORY_FILE = "history.csv"
+SPECIES_FILE = "species.csv"  # NEAT: generation, species key, members
+SPECIES_COLUMNS = ("generation", "species", "size")
 
 SOLVED, GENERATION_LIMIT, STEP_BUDGET, INTERRUPTED = (
     "solved",
@@ -94,7 +98,9 @@ class Session:
         self.progress = checkpoint.restore_latest(self.run_dir, self.algorithm)
         if self.progress.finished == GENERATION_LIMIT:
             self.progress.finished = ""  # the limit may have been raised: the loop re-checks it
-        history.truncate(self.run_dir / "history.csv", self.progress.generation)
+        generation = self.progress.generation
+        history.truncate(self.run_dir / HISTORY_FILE, generation, expect_rows=generation)
+        history.truncate(self.run_dir / SPECIES_FILE, generation)
         if self.progress.champion is not None:
             self._save_champion()
         log.info("resumed into generation %d", self.progress.generation)
@@ -105,7 +111,7 @@ class Session:
         run = self.config.run
         seeds = seeding.heldout_episode_seeds(run.seed, generation, run.eval_episodes)
         label = f"generation {generation} held-out evaluation"
-        champion = self.progress.champion[None]
+        champion = self.evaluator.setup.champion_candidates(self.progress.champion)
         return float(self.evaluator.evaluate(champion, seeds, label=label).fitness[0])
 
     def _update_champion(
@@ -116,7 +122,11 @@ class Session:
         current = self.algorithm.learns_from_episodes  # its champion is its current policy
         if np.isnan(fitness[best]) or (fitness[best] < p.champion_fitness and not current):
             return False
-        p.champion, p.champion_fitness = candidates[best].copy(), float(fitness[best])
+        p.champion = self.evaluator.setup.champion_arrays(candidates, best)
+        p.champion_fitness = float(fitness[best])
+        for name, text in self.algorithm.champion_extras(best).items():
+            with self._writing(name):
+                store.atomic_write(self.run_dir / name, text.encode())
         p.champion_generation, p.champion_evaluated, p.champion_eval_return = (
             generation,
             False,
@@ -177,20 +187,22 @@ class Session:
     def run(self) -> Outcome:
         """Run generations until the target, the step budget, the generation limit or a signal."""
         run, p = self.config.run, self.progress
-        writer = HistoryWriter(self.run_dir / "history.csv")
+        history_out = HistoryWriter(self.run_dir / HISTORY_FILE, self.algorithm.history_columns)
+        writers: list[CsvAppender] = [history_out]
         started, seconds_before = time.perf_counter(), p.seconds
         eval_return: float | None = None
         try:
             if p.generation == 0 and not checkpoint.saved(self.run_dir):
-                self._checkpoint(writer)
+                self._checkpoint(writers)
             while not p.finished and p.generation < run.generations:
                 row = self._generation(p.generation, started, seconds_before)
-                with self._writing("history.csv"):
-                    writer.append(row)
+                with self._writing(HISTORY_FILE):
+                    history_out.write(row, self.algorithm.history_values())
+                    self._write_species(row.generation, writers)
                 eval_return = row.eval_return
                 interrupted = self.stop is not None and self.stop.requested
                 if p.finished or interrupted or p.generation % run.checkpoint_every == 0:
-                    self._checkpoint(writer)
+                    self._checkpoint(writers)
                 for reporter in self.reporters:
                     reporter.end_generation(row)
                 if p.finished == SOLVED:
@@ -202,7 +214,17 @@ class Session:
             log.info("stopped at generation %d: %s", p.generation, p.finished or GENERATION_LIMIT)
             return self._outcome(eval_return, p.finished or GENERATION_LIMIT)
         finally:
-            writer.close()
+            for writer in writers:
+                writer.close()
+
+    def _write_species(self, generation: int, writers: list[CsvAppender]) -> None:
+        """Append the generation's species sizes to `species.csv` (algorithms with species)."""
+        sizes = self.algorithm.species_sizes()
+        if sizes is None:
+            return
+        if len(writers) == 1:
+            writers.append(CsvAppender(self.run_dir / SPECIES_FILE, SPECIES_COLUMNS))
+        writers[1].append(*[(generation, key, size) for key, size in sorted(sizes.items())])
 
     def _outcome(self, eval_return: float | None, reason: str) -> Outcome:
         p = self.progress
@@ -222,11 +244,12 @@ class Session:
                 f"cannot write {what} in {self.run_dir}: {exc.strerror or exc}; {kept}"
             ) from exc
 
-    def _checkpoint(self, writer: HistoryWriter) -> None:
+    def _checkpoint(self, writers: list[CsvAppender]) -> None:
         with self._writing(
             f"checkpoint {checkpoint.path_for(self.run_dir, self.progress.generation).name}"
         ):
-            writer.sync()
+            for writer in writers:
+                writer.sync()
             path = checkpoint.save(
                 self.run_dir, self.progress, self.algorithm, self.config.run.keep_checkpoints
             )

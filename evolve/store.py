@@ -106,19 +106,14 @@ def load(path: Path, kind: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     return arrays, header
 
 
-def save_champion(run_dir: Path, params: np.ndarray, meta: dict[str, Any]) -> None:
-    """Save the champion's parameter vector with its metadata (generation, fitness, ...)."""
-    arrays = {"params": np.asarray(params, dtype=np.float32)}
+def save_champion(run_dir: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+    """Save the champion (its arrays: MLP parameters or a compiled genome) with its metadata."""
     save(run_dir / CHAMPION_FILE, "champion", arrays, meta)
 
 
-def load_champion(run_dir: Path, n_params: int) -> tuple[np.ndarray, dict[str, Any]]:
-    """The champion's parameters, checked against the policy's size."""
+def load_champion(run_dir: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The champion's arrays and metadata; `UsageError` when there is none yet."""
     path = run_dir / CHAMPION_FILE
     if not path.exists():
         raise UsageError(f"run {run_dir.name} has no champion yet ({path} missing)")
-    arrays, meta = load(path, "champion")
-    params = arrays.get("params")
-    if params is None or params.dtype != np.float32 or params.shape != (n_params,):
-        raise CorruptFile(f"{path}: not a champion of {n_params} parameters")
-    return params, meta
+    return load(path, "champion")

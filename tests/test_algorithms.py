@@ -20,18 +20,53 @@ def make(name, seed=0, layout=LAYOUT, **settings):
 
 
 def fitness_of(candidates):
-    return -np.square(candidates - 0.5).sum(axis=1).astype(np.float64)
+    """A smooth problem: parameters (MLP) or link weights and biases (NEAT) close to 0.5."""
+    if isinstance(candidates, np.ndarray):
+        return -np.square(candidates - 0.5).sum(axis=1).astype(np.float64)
+    return np.array(
+        [-np.square(np.concatenate([c.link_weight, c.bias]) - 0.5).sum() for c in candidates]
+    )
 
 
-def test_contract_ask_shape_and_dtype(algorithm_name):
-    candidates = make(algorithm_name, pop_size=12).ask()
-    assert candidates.ndim == 2 and candidates.shape[1] == LAYOUT.n_params
-    assert candidates.dtype == np.float32 and np.isfinite(candidates).all()
+def as_array(candidates):
+    """Candidates as one array: MLP rows as they are, compiled genomes concatenated."""
+    if isinstance(candidates, np.ndarray):
+        return candidates
+    return np.concatenate(
+        [
+            np.concatenate([np.ravel(a).astype(float) for a in c.to_arrays().values()])
+            for c in candidates
+        ]
+    )
+
+
+def test_contract_ask_gives_candidates_the_evaluator_can_play(algorithm_name):
+    from evolve.evaluation import Setup
+
+    algo = make(algorithm_name, pop_size=12)
+    candidates = algo.ask()
+    assert candidates is algo.ask() or np.array_equal(as_array(candidates), as_array(algo.ask()))
+    info = envs.describe("CartPole-v1")
+    setup = Setup(
+        info, 20, (2,), "tanh", 0.1, True, neat_outputs=1 if algorithm_name == "neat" else 0
+    )
+    if isinstance(candidates, np.ndarray):
+        assert candidates.ndim == 2 and candidates.shape[1] == LAYOUT.n_params
+        assert candidates.dtype == np.float32 and np.isfinite(candidates).all()
+    setup = setup if algorithm_name == "neat" else Setup(info, 20, (), "tanh", 0.1, True)
+    layout = setup.layout()
+    actor = setup.actor(make(algorithm_name, layout=layout, pop_size=12).ask())
+    actions, finite = actor.act(np.zeros((actor.n, 2, 4), dtype=np.float32), 0)
+    assert actions.shape == (actor.n, 2) and finite.all()
 
 
 def test_contract_seeded_start(algorithm_name):
-    assert np.array_equal(make(algorithm_name).ask(), make(algorithm_name).ask())
-    assert not np.array_equal(make(algorithm_name).ask(), make(algorithm_name, seed=1).ask())
+    assert np.array_equal(
+        as_array(make(algorithm_name).ask()), as_array(make(algorithm_name).ask())
+    )
+    assert not np.array_equal(
+        as_array(make(algorithm_name).ask()), as_array(make(algorithm_name, seed=1).ask())
+    )
 
 
 FITNESS_ONLY = sorted(name for name, cls in ALGORITHMS.items() if not cls.learns_from_episodes)
@@ -44,10 +79,10 @@ def test_same_seed_same_sequence(name):
         algo = make(name, pop_size=10)
         seen = []
         for _ in range(5):
-            candidates = algo.ask().copy()
-            seen.append(candidates)
+            candidates = algo.ask()
+            seen.append(as_array(candidates).copy())
             algo.tell(fitness_of(candidates))
-        runs.append(np.stack(seen))
+        runs.append(np.concatenate(seen))
     assert np.array_equal(runs[0], runs[1])
 
 
@@ -57,9 +92,9 @@ def test_tolerates_failed_candidates(name):
     fitness = fitness_of(algo.ask())
     fitness[::2] = np.nan
     algo.tell(fitness)
-    assert np.isfinite(algo.ask()).all()
+    assert np.isfinite(as_array(algo.ask())).all()
     algo.tell(np.full(10, np.nan))
-    assert np.isfinite(algo.ask()).all()
+    assert np.isfinite(as_array(algo.ask())).all()
 
 
 @pytest.mark.parametrize("name", FITNESS_ONLY)

@@ -244,18 +244,18 @@ def test_python_api_loads_config_history_and_champion(tmp_path):
 
 
 def test_algorithm_state_round_trip_through_a_checkpoint(tmp_path, algorithm_name):
-    from test_algorithms import LAYOUT, make
+    from test_algorithms import LAYOUT, as_array, fitness_of, make
 
     a = make(algorithm_name)
     if not a.learns_from_episodes:
-        a.tell(-np.abs(a.ask()).sum(axis=1))
+        a.tell(fitness_of(a.ask()))
     n = LAYOUT.n_params
     progress = checkpoint.Progress(
         generation=1,
         env_steps=10,
         evaluations=5,
         seconds=0.5,
-        champion=np.ones(n, dtype=np.float32),
+        champion={"params": np.ones(n, dtype=np.float32)},
         champion_fitness=3.0,
     )
     checkpoint.save(tmp_path, progress, a, keep=3)
@@ -264,8 +264,8 @@ def test_algorithm_state_round_trip_through_a_checkpoint(tmp_path, algorithm_nam
     assert (
         restored.generation == 1 and restored.env_steps == 10 and restored.champion_fitness == 3.0
     )
-    assert np.array_equal(restored.champion, progress.champion)
-    assert np.array_equal(a.ask(), b.ask())
+    assert np.array_equal(restored.champion["params"], progress.champion["params"])
+    assert np.array_equal(as_array(a.ask()), as_array(b.ask()))
     arrays_a, meta_a = a.state()
     arrays_b, meta_b = b.state()
     assert meta_a == meta_b and all(np.array_equal(arrays_a[k], arrays_b[k]) for k in arrays_a)

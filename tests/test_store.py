@@ -21,12 +21,12 @@ def test_record_round_trip(tmp_path):
 
 def test_champion_round_trip(tmp_path):
     params = np.random.default_rng(0).normal(size=17).astype(np.float32)
-    store.save_champion(tmp_path, params, {"generation": 3, "fitness": 12.5})
-    loaded, meta = store.load_champion(tmp_path, 17)
-    assert np.array_equal(loaded, params) and loaded.dtype == np.float32
+    store.save_champion(tmp_path, {"params": params}, {"generation": 3, "fitness": 12.5})
+    loaded, meta = store.load_champion(tmp_path)
+    assert np.array_equal(loaded["params"], params) and loaded["params"].dtype == np.float32
     assert meta["generation"] == 3 and meta["format_version"] == store.FORMAT_VERSION
-    with pytest.raises(UsageError, match="not a champion of 5 parameters"):
-        store.load_champion(tmp_path, 5)
+    with pytest.raises(UsageError, match="has no champion yet"):
+        store.load_champion(tmp_path / "elsewhere")
 
 
 def flip_byte(data: bytes, index: int) -> bytes:
@@ -47,11 +47,11 @@ def flip_byte(data: bytes, index: int) -> bytes:
     ],
 )
 def test_damaged_files_are_named(tmp_path, damage, message):
-    store.save_champion(tmp_path, np.zeros(4, dtype=np.float32), {"generation": 3})
+    store.save_champion(tmp_path, {"params": np.zeros(4, dtype=np.float32)}, {"generation": 3})
     path = tmp_path / store.CHAMPION_FILE
     path.write_bytes(damage(path.read_bytes()))
     with pytest.raises(store.CorruptFile, match=message) as info:
-        store.load_champion(tmp_path, 4)
+        store.load_champion(tmp_path)
     assert str(path) in str(info.value)
 
 
@@ -99,5 +99,5 @@ def test_a_planted_pickle_is_never_executed(tmp_path, name):
         os.unlink(MARKER)
     (tmp_path / store.CHAMPION_FILE).write_bytes(planted_files()[name])
     with pytest.raises(store.CorruptFile):
-        store.load_champion(tmp_path, 1)
+        store.load_champion(tmp_path)
     assert not os.path.exists(MARKER)

@@ -2,11 +2,12 @@
 
 from evolve.algorithms.base import Algorithm
 from evolve.algorithms.ga import GeneticAlgorithm
+from evolve.algorithms.neat import NEAT
 from evolve.algorithms.random_search import RandomSearch
 from evolve.algorithms.reinforce import Reinforce
 
 ALGORITHMS: dict[str, type[Algorithm]] = {
-    cls.name: cls for cls in (GeneticAlgorithm, RandomSearch, Reinforce)
+    cls.name: cls for cls in (GeneticAlgorithm, NEAT, RandomSearch, Reinforce)
 }
 
 __all__ = ["ALGORITHMS", "Algorithm"]

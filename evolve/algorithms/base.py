@@ -12,6 +12,8 @@ import numpy as np
 from evolve.policy import MLPLayout
 
 if TYPE_CHECKING:
+    from evolve.config import Config, Sources
+    from evolve.envs import EnvInfo
     from evolve.evaluation import Evaluation
 
 
@@ -25,6 +27,8 @@ class Algorithm(ABC):
     learns_from_episodes: ClassVar[bool] = False
     #: Defaults this algorithm brings to other sections, below presets, files and flags.
     config_defaults: ClassVar[dict[str, dict[str, Any]]] = {}
+    #: Extra `history.csv` columns, filled by `history_values`.
+    history_columns: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, settings: Any, layout: MLPLayout, rng: np.random.Generator) -> None:
         self.settings = settings
@@ -33,8 +37,8 @@ class Algorithm(ABC):
         self.rng = rng
 
     @abstractmethod
-    def ask(self) -> np.ndarray:
-        """Candidates to evaluate: `(P, n_params)` float32."""
+    def ask(self) -> Any:
+        """Candidates to evaluate: `(P, n_params)` float32 rows, or a list (compiled genomes)."""
 
     @abstractmethod
     def tell(self, fitness: np.ndarray, evaluation: "Evaluation | None" = None) -> None:
@@ -42,6 +46,23 @@ class Algorithm(ABC):
 
         `evaluation` is the whole evaluation, with recorded episodes for `learns_from_episodes`.
         """
+
+    @classmethod
+    def resolve_config(cls, cfg: "Config", info: "EnvInfo", sources: "Sources | None") -> "Config":
+        """The config with this algorithm's env-dependent values resolved (default: unchanged)."""
+        return cfg
+
+    def history_values(self) -> dict[str, Any]:
+        """Values of `history_columns` for the generation just evaluated."""
+        return {}
+
+    def species_sizes(self) -> dict[int, int] | None:
+        """Members per species of the generation just evaluated, for algorithms with species."""
+        return None
+
+    def champion_extras(self, index: int) -> dict[str, str]:
+        """Extra files (name -> text) describing candidate `index` when it becomes the champion."""
+        return {}
 
     def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Everything the next `ask` depends on: arrays, and JSON-able metadata (the RNG state)."""

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evolve.algorithms.base import Algorithm
+from evolve.policy import MLPLayout
 from evolve.settings import setting
 
 
@@ -22,11 +23,30 @@ class RandomSearch(Algorithm):
     name = "random"
     Settings = RandomSettings
 
+    def __init__(
+        self, settings: RandomSettings, layout: MLPLayout, rng: np.random.Generator
+    ) -> None:
+        super().__init__(settings, layout, rng)
+        self.population = self._draw()
+
+    def _draw(self) -> np.ndarray:
+        shape = (self.settings.pop_size, self.n_params)
+        return (self.settings.init_std * self.rng.standard_normal(shape)).astype(np.float32)
+
     def ask(self) -> np.ndarray:
-        """A fresh random population."""
-        s = self.settings
-        shape = (s.pop_size, self.n_params)
-        return (s.init_std * self.rng.standard_normal(shape)).astype(np.float32)
+        """The random population of this generation."""
+        return self.population
 
     def tell(self, fitness: np.ndarray, evaluation: object = None) -> None:
-        """Nothing to learn: each generation is independent."""
+        """Nothing to learn: draw the next generation, independent of this one."""
+        self.population = self._draw()
+
+    def state(self) -> tuple[dict[str, np.ndarray], dict]:
+        """The current population and the RNG state."""
+        arrays, meta = super().state()
+        return {**arrays, "population": self.population}, meta
+
+    def restore(self, arrays: dict[str, np.ndarray], meta: dict) -> None:
+        """Return to a saved population and RNG state."""
+        super().restore(arrays, meta)
+        self.population = arrays["population"].astype(np.float32)

@@ -1,0 +1,178 @@
+"""NEAT through neat-python: its genomes, reproduction, speciation and stagnation, our loop.
+
+`ask` compiles the current generation's genomes to numpy networks (`neat_network`), which the
+evaluator plays in lockstep like any population; `tell` hands the fitness back to neat-python
+(`neat_state.NEATEvolution`, one `Population.run` generation per ask/tell, with its own `random`
+state, saved and restored in our checkpoints without pickle).
+
+The `[neat]` section takes neat-python's own key names (see `neat_config.NEAT_DEFAULTS`), or a
+standard neat-python INI file (`--neat-config FILE`); either way the resolved values are written
+out in the run's `config.toml`, so a resume never needs the file again.
+"""
+
+import json
+from dataclasses import asdict, dataclass, make_dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from evolve import neat_config
+from evolve.algorithms.base import Algorithm
+from evolve.errors import UsageError
+from evolve.neat_heads import allowed_outputs
+from evolve.neat_network import CompiledGenome, compile_genome
+from evolve.neat_state import NEATEvolution
+from evolve.policy import MLPLayout
+from evolve.settings import setting
+
+if TYPE_CHECKING:
+    from evolve.config import Config, Sources
+    from evolve.envs import EnvInfo
+    from evolve.evaluation import Evaluation
+
+_OWN = {
+    "config_file": ("", "a standard neat-python INI file to read instead of these keys"),
+    "outputs": (0, "network outputs (0: from the env: 2 for two actions, n for n, k for Box(k))"),
+}
+
+
+def _kind(value: Any) -> Any:
+    if isinstance(value, list):
+        return tuple[str, ...]
+    return type(value)
+
+
+NEATSettings: Any = make_dataclass(
+    "NEATSettings",
+    [
+        (k, _kind(v), setting(v, doc="neat-python's key"))
+        for k, v in neat_config.NEAT_DEFAULTS.items()
+    ]
+    + [
+        (k, type(v), setting(v, low=0 if k == "outputs" else None, doc=doc))
+        for k, (v, doc) in _OWN.items()
+    ],
+    frozen=True,
+)
+NEATSettings.__doc__ = "The `[neat]` section: neat-python's keys, and where the config comes from."
+
+
+@dataclass
+class _Generation:
+    """The generation handed out by `ask`, kept until its fitness comes back."""
+
+    generation: int
+    genomes: list[Any]
+    compiled: list[CompiledGenome]
+    species: dict[int, int]  # species key -> members
+
+
+def _neat_values(settings: Any) -> dict[str, Any]:
+    values = {k: v for k, v in asdict(settings).items() if k not in _OWN}
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in values.items()}
+
+
+class NEAT(Algorithm):
+    """NeuroEvolution of Augmenting Topologies, neat-python's, evaluated by our pool."""
+
+    name = "neat"
+    Settings = NEATSettings
+    history_columns: ClassVar[tuple[str, ...]] = ("species",)
+
+    def __init__(self, settings: Any, layout: MLPLayout, rng: np.random.Generator) -> None:
+        super().__init__(settings, layout, rng)
+        outputs = settings.outputs or layout.sizes[-1]
+        self.neat_config = neat_config.config_from_section(
+            _neat_values(settings), layout.sizes[0], outputs
+        )
+        self.evolution = NEATEvolution(self.neat_config, seed=int(rng.integers(2**62)))
+        self._asked: _Generation | None = None
+
+    @classmethod
+    def resolve_config(cls, cfg: "Config", info: "EnvInfo", sources: "Sources | None") -> "Config":
+        """Build the neat-python config once (checking every key) and write its values back."""
+        s = cfg.algorithms[cls.name]
+        allowed = allowed_outputs(info.action_space)
+        if s.config_file:
+            parsed = neat_config.config_from_file(s.config_file, info.obs_dim, allowed, env=info.id)
+        else:
+            outputs = s.outputs or allowed[0]
+            if outputs not in allowed:
+                origin = sources.origins.get(("neat", "outputs"), "config") if sources else "config"
+                raise UsageError(
+                    f"{origin}: neat.outputs = {outputs}: the env {info.id} needs "
+                    f"{' or '.join(map(str, allowed))}"
+                )
+            origins = {
+                k: o
+                for (sec, k), o in (sources.origins if sources else {}).items()
+                if sec == "neat"
+            }
+            parsed = neat_config.config_from_section(
+                _neat_values(s), info.obs_dim, outputs, origins
+            )
+        values = neat_config.section_values(parsed)
+        values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
+        outputs = int(parsed.genome_config.num_outputs)
+        return cfg.replace(cls.name, **values, config_file="", outputs=outputs)
+
+    def _current(self) -> "_Generation":
+        generation = self.evolution.generation
+        if self._asked is None or self._asked.generation != generation:
+            genomes = list(self.evolution.ask().values())
+            compiled = [compile_genome(g, self.neat_config) for g in genomes]
+            sizes = {sid: len(s.members) for sid, s in self.evolution.species.species.items()}
+            self._asked = _Generation(generation, genomes, compiled, sizes)
+        return self._asked
+
+    def ask(self) -> list[CompiledGenome]:
+        """The current generation's genomes, compiled (the same list until `tell`)."""
+        return self._current().compiled
+
+    def tell(self, fitness: np.ndarray, evaluation: "Evaluation | None" = None) -> None:
+        """neat-python's reproduction, stagnation and speciation from this generation's fitness."""
+        keys = [g.key for g in self._current().genomes]
+        self.evolution.tell(dict(zip(keys, fitness.tolist(), strict=True)))
+
+    def history_values(self) -> dict[str, Any]:
+        """The number of species of the generation just evaluated."""
+        assert self._asked is not None
+        return {"species": len(self._asked.species)}
+
+    def species_sizes(self) -> dict[int, int]:
+        """Members per species of the generation just evaluated (for the species plot)."""
+        assert self._asked is not None
+        return dict(self._asked.species)
+
+    def champion_extras(self, index: int) -> dict[str, str]:
+        """The champion in neat-python's JSON network format (`neat.export`)."""
+        import neat
+        from neat.export import export_network_json
+
+        assert self._asked is not None
+        genome = self._asked.genomes[index]
+        network = neat.nn.FeedForwardNetwork.create(genome, self.neat_config)
+        meta = {"genome_key": int(genome.key), "generation": int(self._asked.generation)}
+        return {
+            "champion-network.json": json.dumps(
+                json.loads(export_network_json(network, metadata=meta)), indent=2
+            )
+        }
+
+    def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """neat-python's whole state (genomes, species, indexers, innovations, `random`)."""
+        arrays, meta = super().state()
+        neat_arrays, neat_meta = self.evolution.state()
+        return {**arrays, **{f"neat.{k}": v for k, v in neat_arrays.items()}}, {
+            **meta,
+            "neat": neat_meta,
+        }
+
+    def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+        """Return to a saved state."""
+        super().restore(arrays, meta)
+        self.evolution.restore(
+            {k.removeprefix("neat."): v for k, v in arrays.items() if k.startswith("neat.")},
+            meta["neat"],
+        )
+        self._asked = None

@@ -70,6 +70,9 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Handler]]:
     run.add_argument("--max-episode-steps", type=int, help="episode step limit")
     run.add_argument("--checkpoint-every", type=int, help="checkpoint every N generations")
     run.add_argument(
+        "--neat-config", metavar="FILE.ini", help="a neat-python config file (--algo neat)"
+    )
+    run.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="section.key=value"
     )
     run.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -132,6 +135,7 @@ FLAGS = {
     "max_env_steps": ("run", "max_env_steps"),
     "max_episode_steps": ("env", "max_episode_steps"),
     "checkpoint_every": ("run", "checkpoint_every"),
+    "neat_config": ("neat", "config_file"),
 }
 
 

@@ -347,6 +347,10 @@ def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, Env
         config = config.replace("env", max_episode_steps=info.max_episode_steps or 1000)
     if config.evaluation.workers == 0:
         config = config.replace("evaluation", workers=os.cpu_count() or 1)
+    neat_file = getattr(config.algorithms.get("neat"), "config_file", "")
+    if neat_file and config.run.algorithm != "neat":
+        origin = origins.origins.get(("neat", "config_file"), "config") if origins else "config"
+        raise UsageError(f"{origin}: neat.config_file = {neat_file!r}: only used with --algo neat")
     config = ALGORITHMS[config.run.algorithm].resolve_config(config, info, origins)
     return config, info
 

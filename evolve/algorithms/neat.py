@@ -153,11 +153,9 @@ class NEAT(Algorithm):
         genome = self._asked.genomes[index]
         network = neat.nn.FeedForwardNetwork.create(genome, self.neat_config)
         meta = {"genome_key": int(genome.key), "generation": int(self._asked.generation)}
-        return {
-            "champion-network.json": json.dumps(
-                json.loads(export_network_json(network, metadata=meta)), indent=2
-            )
-        }
+        exported = json.loads(export_network_json(network, metadata=meta))
+        exported["metadata"].pop("created_timestamp", None)  # the same run writes the same file
+        return {"champion-network.json": json.dumps(exported, indent=2) + "\n"}
 
     def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """neat-python's whole state (genomes, species, indexers, innovations, `random`)."""

@@ -22,6 +22,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from evolve import config, plotting, rundir  # noqa: E402
 from evolve.envs import EnvInfo  # noqa: E402
@@ -132,20 +133,15 @@ def figure(curves: list[Curve], env_id: str, budget: int) -> Figure:
     """Held-out return against env steps and against seconds; mean across seeds +- 1 std."""
     fig, axes = plt.subplots(1, 2, figsize=plotting.SIZE, sharey=True, layout="constrained")
     algorithms = list(dict.fromkeys(c.job.algorithm for c in curves))
-    for ax, x, label, end in (
-        (
-            axes[0],
-            "env_steps",
-            "training env steps",
-            max(float(budget), *(float(c.env_steps.max(initial=0)) for c in curves)),
-        ),
-        (
-            axes[1],
-            "seconds",
-            "wall-clock seconds",
-            max(float(c.seconds.max(initial=0)) for c in curves),
-        ),
+    last = {
+        x: max(float(getattr(c, x).max(initial=0)) for c in curves)
+        for x in ("env_steps", "seconds")
+    }
+    for ax, x, label in (
+        (axes[0], "env_steps", "training env steps"),
+        (axes[1], "seconds", "wall-clock seconds (training and held-out evaluation)"),
     ):
+        end = last[x] * 1.02 or 1.0  # every curve is held at its last value to the right edge
         grid = np.linspace(0.0, end, 300)
         for colour, algorithm in zip(plotting.PALETTE, algorithms, strict=False):
             group = [c for c in curves if c.job.algorithm == algorithm]
@@ -164,7 +160,9 @@ def figure(curves: list[Curve], env_id: str, budget: int) -> Figure:
         if math.isfinite(target):
             ax.axhline(target, color="#999999", linestyle="--", label=f"target {target:g}")
         ax.set_xlabel(label)
+        ax.set_xlim(0, end)
         ax.grid(alpha=0.3)
+    axes[0].xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
     axes[0].set_ylabel("held-out champion return (mean over seeds, ±1 std)")
     axes[0].legend(loc="lower right")
     fig.suptitle(f"{env_id}: evolution vs gradients on {budget:,} training env steps")

@@ -62,7 +62,10 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Handler]]:
     run.add_argument("--pop-size", type=int)
     run.add_argument("--episodes", type=int, help="episodes per fitness evaluation")
     run.add_argument("--workers", type=int)
-    run.add_argument("--backend", choices=("serial", "process"))
+    run.add_argument("--backend", choices=("serial", "process", "ray"))
+    run.add_argument(
+        "--ray-address", metavar="HOST:PORT", help="join this Ray cluster (--backend ray)"
+    )
     run.add_argument("--name", help="run directory name (default: env-algo-seed-time)")
     run.add_argument("--dir", default="populations", help="populations directory")
     run.add_argument("--target", type=float, help="stop when the held-out return reaches R")
@@ -91,7 +94,8 @@ def _parser() -> tuple[argparse.ArgumentParser, dict[str, Handler]]:
     resume.add_argument("name", help="run name")
     resume.add_argument("--generations", type=int, help="continue until generation TOTAL")
     resume.add_argument("--workers", type=int)
-    resume.add_argument("--backend", choices=("serial", "process"))
+    resume.add_argument("--backend", choices=("serial", "process", "ray"))
+    resume.add_argument("--ray-address", metavar="HOST:PORT", help="join this Ray cluster")
     resume.add_argument("--dir", default="populations", help="populations directory")
     resume.add_argument("--quiet", action="store_true", help="no progress lines")
 
@@ -131,6 +135,7 @@ FLAGS = {
     "episodes": ("evaluation", "episodes"),
     "workers": ("evaluation", "workers"),
     "backend": ("evaluation", "backend"),
+    "ray_address": ("evaluation", "ray_address"),
     "target": ("run", "target"),
     "max_env_steps": ("run", "max_env_steps"),
     "max_episode_steps": ("env", "max_episode_steps"),
@@ -195,6 +200,7 @@ def _cmd_resume(args: argparse.Namespace) -> int:
         ("generations", ("run", "generations")),
         ("workers", ("evaluation", "workers")),
         ("backend", ("evaluation", "backend")),
+        ("ray_address", ("evaluation", "ray_address")),
     ):
         if getattr(args, flag) is not None:
             sources.set(*key, getattr(args, flag), f"--{flag}")

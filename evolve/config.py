@@ -69,7 +69,12 @@ class EvaluationSection:
     """The `[evaluation]` section: fitness and where it is computed."""
 
     episodes: int = setting(5, low=1, doc="episodes per fitness evaluation")
-    backend: str = setting("process", choices=("serial", "process"), doc="where episodes run")
+    backend: str = setting(
+        "process", choices=("serial", "process", "ray"), doc="where episodes run"
+    )
+    ray_address: str = setting(
+        "", doc="with backend ray: HOST:PORT of a cluster to join ('': a private local Ray)"
+    )
     workers: int = setting(0, low=0, doc="worker processes (0: one per core)")
     chunks_per_worker: int = setting(
         4, low=1, doc="chunks per worker and generation (load balance)"

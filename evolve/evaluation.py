@@ -11,17 +11,17 @@ multiprocessing-logging. A chunk whose worker dies or hangs is retried on a fres
 import logging
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from evolve import envs, lockstep, neat_heads, store
 from evolve.config import Config
 from evolve.envs import EnvInfo
-from evolve.errors import RunFailure
+from evolve.errors import RunFailure, UsageError
 from evolve.neat_network import CompiledGenome, NEATActor, NEATNetworks
 from evolve.policy import MLPActor, MLPLayout
 from evolve.pool import TaskLost, WorkerPool
@@ -204,6 +204,24 @@ def _combine(parts: list[Episodes], sample_key: int | None) -> Evaluation:
     return Evaluation(fitness, returns, lengths, failed, reasons, trajectories, sample_key)
 
 
+class Pool(Protocol):
+    """What the evaluator needs of a pool of workers (`pool.WorkerPool`, `ray_backend.RayPool`)."""
+
+    def map(
+        self, fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]], deadline: float
+    ) -> list[Any]:
+        """`[fn(*args) for args in tasks]` on the workers, in task order; `TaskLost` on lost ones."""
+        ...
+
+    def kill(self) -> None:
+        """Stop every worker at once."""
+        ...
+
+    def close(self) -> None:
+        """Stop the workers cleanly."""
+        ...
+
+
 class Evaluator:
     """Evaluates candidates on the configured backend; use as a context manager.
 
@@ -215,6 +233,7 @@ class Evaluator:
         chunk_timeout: seconds a chunk may take before its worker is killed and the chunk retried;
             0 derives a generous one from the chunk's size and the episode limit.
         retries: how many times a chunk whose worker died or hung is given again.
+        ray_address: with backend "ray", the cluster to join ("" starts a private local Ray).
     """
 
     def __init__(
@@ -225,16 +244,27 @@ class Evaluator:
         chunks_per_worker: int,
         chunk_timeout: float = 0.0,
         retries: int = 2,
+        ray_address: str = "",
     ) -> None:
         self.setup = setup
         self.backend = backend
-        self.chunks = workers * chunks_per_worker if backend == "process" else 1
+        self.chunks = workers * chunks_per_worker if backend != "serial" else 1
         self.chunk_timeout = chunk_timeout
         self.layout = setup.layout()
         self._local: Worker | None = None
-        self._pool: WorkerPool | None = None
+        self._pool: Pool | None = None
         if backend == "process":
             self._pool = WorkerPool(workers, _init_worker, (setup,), retries=retries)
+        elif backend == "ray":
+            try:
+                from evolve.ray_backend import RayPool
+            except ImportError as exc:
+                raise UsageError(
+                    f"--backend ray needs Ray: pip install 'evolve[ray]' ({exc})"
+                ) from exc
+            self._pool = RayPool(
+                workers, _init_worker, (setup,), retries=retries, address=ray_address
+            )
         else:
             self._local = Worker(setup)
 

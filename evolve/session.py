@@ -292,7 +292,13 @@ def execute(
         try:
             setup = Setup.from_config(cfg, info)
             with Evaluator(
-                setup, ev.backend, ev.workers, ev.chunks_per_worker, ev.chunk_timeout, ev.retries
+                setup,
+                ev.backend,
+                ev.workers,
+                ev.chunks_per_worker,
+                ev.chunk_timeout,
+                ev.retries,
+                ev.ray_address,
             ) as evaluator:
                 if stop is not None:
                     stop.on_emergency(evaluator.kill)

@@ -5,6 +5,8 @@ Two implementations share one small interface (`reset`, `step`, `keep`):
 - `CartPoleLockstep` drives gymnasium's numpy `CartPoleVectorEnv`. Each slot starts from exactly the
   state a single `CartPole` env reaches with `reset(seed=s)`, and finished slots are dropped from the
   vector state, so finished episodes stop costing work and results equal single-env episodes.
+  Since no slot ever autoresets, the env's per-step costs that serve autoreset and its generic
+  action check are trimmed (see `_NoEmptyDraws`, `_SlotActions`): the dynamics are the env's own.
 - `SubEnvLoop` steps a list of single envs, for every env without a vector version.
 
 Slots are addressed by position; `keep(mask)` drops slots, preserving the order of the others.
@@ -94,6 +96,50 @@ class SubEnvLoop:
             env.close()
 
 
+class _SlotActions(gym.spaces.MultiDiscrete):
+    """`batch_space(Discrete(n), slots)` with a cheaper `contains`, which every step asserts.
+
+    Two reductions instead of `MultiDiscrete`'s five numpy calls; it accepts exactly the same arrays.
+    """
+
+    def __init__(self, slots: int, n: int, start: int) -> None:
+        super().__init__(np.full(slots, n), start=np.full(slots, start))
+        self._low, self._high = start, start + n - 1
+
+    def contains(self, x: Any) -> bool:
+        """Whether `x` is an integer array of the batch's shape with every entry a valid action."""
+        if isinstance(x, Sequence):
+            x = np.array(x)
+        return bool(
+            isinstance(x, np.ndarray)
+            and x.shape == self.shape
+            and np.can_cast(x.dtype, self.dtype)
+            and (x.size == 0 or (self._low <= x.min() and x.max() <= self._high))
+        )
+
+
+class _NoEmptyDraws:
+    """The vector env's generator, answering empty draws without calling it.
+
+    Every `CartPoleVectorEnv.step` draws the start states of the slots that finished on the
+    previous step, `uniform(size=(4, 0))` here since finished slots are dropped first; such an
+    empty draw consumes no randomness, and this answers it at once. Any other draw is the
+    generator's.
+    """
+
+    def __init__(self, generator: np.random.Generator) -> None:
+        self._generator = generator
+
+    def uniform(self, low: float = 0.0, high: float = 1.0, size: Any = None) -> Any:
+        """An empty float64 array for an empty `size`, else `Generator.uniform`."""
+        if isinstance(size, tuple) and 0 in size:
+            return np.empty(size)
+        return self._generator.uniform(low, high, size)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._generator, name)
+
+
 class CartPoleLockstep:
     """gymnasium's `CartPoleVectorEnv`, seeded per slot, with finished slots compacted away."""
 
@@ -107,8 +153,13 @@ class CartPoleLockstep:
             max_episode_steps=max_episode_steps,
             **info.kwargs,
         )
-        self._vec: Any = vec.unwrapped
-        self._vec.reset(seed=0)
+        unwrapped: Any = vec.unwrapped
+        unwrapped.reset(seed=0)
+        unwrapped.np_random = _NoEmptyDraws(unwrapped.np_random)
+        single = unwrapped.single_action_space
+        self._n_actions, self._first_action = int(single.n), int(single.start)
+        self._vec: Any = unwrapped
+        self._spaces: dict[int, _SlotActions] = {}  # by slot count: built once per process
 
     def _start_state(self, seed: int) -> np.ndarray:
         """The state a single CartPole env is in after `reset(seed=seed)`."""
@@ -120,12 +171,12 @@ class CartPoleLockstep:
         vec.state = np.ascontiguousarray(state)
         vec.steps = steps
         vec.num_envs = state.shape[1]
-        vec.prev_done = np.zeros(vec.num_envs, dtype=np.bool_)
-        single = vec.single_action_space  # batch_space would deep-copy its generator every time
         n = vec.num_envs
-        vec.action_space = gym.spaces.MultiDiscrete(
-            np.full(n, single.n), start=np.full(n, single.start)
-        )
+        vec.prev_done = np.zeros(n, dtype=np.bool_)
+        space = self._spaces.get(n)
+        if space is None:  # batch_space would deep-copy its generator every time
+            space = self._spaces[n] = _SlotActions(n, self._n_actions, self._first_action)
+        vec.action_space = space
 
     def reset(self, seeds: Sequence[int]) -> np.ndarray:
         """Set each slot to the start state of its seed."""

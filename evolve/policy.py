@@ -30,6 +30,9 @@ ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
     "relu": _relu,
 }
 
+# The activations that are one ufunc, applied in place in the forward pass (same values).
+_IN_PLACE: dict[str, np.ufunc] = {"tanh": np.tanh}
+
 
 class ActionHead:
     """Turns the network's outputs `z` (..., n_outputs) into env actions."""
@@ -57,7 +60,7 @@ class BinaryHead(ActionHead):
 
     def greedy(self, z: np.ndarray) -> np.ndarray:
         """First action when its probability sigmoid(z) >= 0.5, i.e. z >= 0."""
-        return np.where(z[..., 0] >= 0, self.start, self.start + 1).astype(np.int64)
+        return np.subtract(self.start + 1, z[..., 0] >= 0, dtype=np.int64)
 
     def sample(self, z: np.ndarray, key: int, counters: tuple[np.ndarray, ...]) -> np.ndarray:
         """First action with probability sigmoid(z)."""
@@ -147,12 +150,17 @@ class MLPLayout:
 
     def outputs(self, layers: list[Layer], obs: np.ndarray) -> np.ndarray:
         """Network outputs `(P, E, n_outputs)` for observations `(P, E, obs_dim)`."""
-        act = ACTIVATIONS[self.activation]
+        act = _IN_PLACE.get(self.activation)
         h = np.ascontiguousarray(obs, dtype=np.float32)
+        last = len(layers) - 1
         for k, (w, b) in enumerate(layers):
-            h = np.matmul(h, w) + b
-            if k < len(layers) - 1:
-                h = act(h)
+            h = np.matmul(h, w)
+            h += b
+            if k < last:
+                if act is None:
+                    h = ACTIVATIONS[self.activation](h)
+                else:
+                    act(h, out=h)
         return h
 
 
@@ -180,13 +188,29 @@ class MLPActor:
         self.n = self._layers[0][0].shape[0]
         self.ids = np.arange(self.n) if ids is None else np.asarray(ids)
         self.sample_key = sample_key
+        # The layers with each bias repeated over the episodes, `(P, E, out)`: the forward pass
+        # then adds contiguous arrays (the same sums as broadcasting `(P, 1, out)`, faster).
+        self._wide: list[Layer] = []
+        self._wide_episodes = -1
 
     @classmethod
-    def _from_layers(cls, source: "MLPActor", layers: list[Layer], ids: np.ndarray) -> "MLPActor":
+    def _from_layers(
+        cls, source: "MLPActor", layers: list[Layer], wide: list[Layer], ids: np.ndarray
+    ) -> "MLPActor":
         actor = cls.__new__(cls)
         actor.layout, actor._layers, actor.ids = source.layout, layers, ids
         actor.n, actor.sample_key = len(ids), source.sample_key
+        actor._wide, actor._wide_episodes = wide, source._wide_episodes if wide else -1
         return actor
+
+    def _wide_layers(self, episodes: int) -> list[Layer]:
+        if self._wide_episodes != episodes:
+            self._wide = [
+                (w, np.ascontiguousarray(np.broadcast_to(b, (self.n, episodes, b.shape[2]))))
+                for w, b in self._layers
+            ]
+            self._wide_episodes = episodes
+        return self._wide
 
     def act(self, obs: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
         """Actions for every (individual, episode) and whether each output was finite.
@@ -196,8 +220,8 @@ class MLPActor:
             finite: `(P, E)` booleans, False where the network produced NaN or inf.
 
         """
-        z = self.layout.outputs(self._layers, obs)
-        finite = np.isfinite(z).all(axis=-1)
+        z = self.layout.outputs(self._wide_layers(obs.shape[1]), obs)
+        finite = np.isfinite(z[..., 0]) if z.shape[-1] == 1 else np.isfinite(z).all(axis=-1)
         head = self.layout.head
         if self.sample_key is None:
             return head.greedy(z), finite
@@ -212,4 +236,7 @@ class MLPActor:
     def subset(self, rows: np.ndarray) -> "MLPActor":
         """The actor restricted to the given rows (done only when an individual finishes)."""
         layers = [(w[rows], b[rows]) for w, b in self._layers]
-        return MLPActor._from_layers(self, layers, self.ids[rows])
+        wide = []
+        if self._wide:
+            wide = [(w, b[rows]) for (w, _), (_, b) in zip(layers, self._wide, strict=True)]
+        return MLPActor._from_layers(self, layers, wide, self.ids[rows])

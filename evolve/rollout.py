@@ -59,6 +59,11 @@ class Episodes:
     trajectories: list[Trajectory] = field(default_factory=list)
 
 
+def _lines(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous `(n, d)` array as `(n,)` opaque items of `d` elements (a view)."""
+    return a.view(np.dtype((np.void, a.shape[1] * a.itemsize))).reshape(-1)
+
+
 class _Recorder:
     """Collects live slots' steps; splits them into per-episode trajectories at the end."""
 
@@ -99,57 +104,86 @@ def play(actor: Actor, lockstep: Lockstep, seeds: Sequence[int], record: bool = 
     """
     n_ind, n_ep = actor.n, len(seeds)
     obs = lockstep.reset([s for _ in range(n_ind) for s in seeds])
-    grid = obs.reshape(n_ind, n_ep, -1).copy()
     returns = np.zeros((n_ind, n_ep), dtype=np.float64)
     lengths = np.zeros((n_ind, n_ep), dtype=np.int64)
     failed = np.zeros(n_ind, dtype=bool)
     reasons: dict[int, str] = {}
-    alive = np.ones((n_ind, n_ep), dtype=bool)  # by population row
-    rows = np.arange(n_ind)  # population row of each grid row
-    slots = np.arange(n_ind * n_ep)  # population slot of each live lockstep slot
     recorder = _Recorder() if record else None
+    # Live lockstep slots, in lockstep order: population slot (row * E + episode) and return.
+    slots = np.arange(n_ind * n_ep)
+    running = np.zeros(n_ind * n_ep, dtype=np.float64)
+    alive = np.ones((n_ind, n_ep), dtype=bool)  # by population row
+    rows = np.arange(n_ind)  # population row of each grid row (the actor's rows)
+    grid = obs.reshape(n_ind, n_ep, -1).copy()  # what each (row, episode) of the actor sees
+    flat = grid.reshape(n_ind * n_ep, -1)  # a view of grid, one line per (row, episode)
+    where: np.ndarray | None = None  # line of `flat` of each live slot; None: line i is slot i
+    step = 0
 
-    def fail(bad_slots: np.ndarray, what: str, step: int) -> None:
-        for slot in bad_slots:
+    def fail(bad: np.ndarray, what: str) -> None:
+        for slot in slots[bad]:
             row = int(slot) // n_ep
             if not failed[row]:
                 failed[row] = True
                 reasons[row] = f"{what} at step {step} of episode {int(slot) % n_ep}"
 
     def end(finished: np.ndarray) -> None:
-        nonlocal slots
-        if finished.any():
-            alive.flat[slots[finished]] = False
-            lockstep.keep(~finished)
-            slots = slots[~finished]
+        """Drop the finished slots; their returns and lengths are final."""
+        nonlocal slots, running, where
+        done_slots = slots[finished]
+        returns.flat[done_slots] = running[finished]
+        lengths.flat[done_slots] = step
+        alive.flat[done_slots] = False
+        unfinished = ~finished
+        lockstep.keep(unfinished)
+        slots, running = slots[unfinished], running[unfinished]
+        lines = np.searchsorted(rows, slots // n_ep) * n_ep + slots % n_ep
+        where = None if slots.size == flat.shape[0] else lines
 
-    fail(slots[~np.isfinite(obs).all(axis=1)], "NaN/inf in the observation", 0)
-    end(failed[slots // n_ep])
-    step = 0
-    while slots.size:
-        live = alive[rows]
-        keep = live.any(axis=1)
-        if not keep.all():
-            actor, grid, rows = actor.subset(np.flatnonzero(keep)), grid[keep], rows[keep]
-            live = live[keep]
-        actions, finite = actor.act(grid, step)
-        fail(slots[~finite[live]], "NaN/inf in the policy output", step)
+    bad = ~np.isfinite(obs).all(axis=1)
+    if bad.any():
+        fail(bad, "NaN/inf in the observation")
         end(failed[slots // n_ep])
-        if not slots.size:
-            break
-        live = alive[rows]
-        live_actions = actions[live]
+    while slots.size:
+        if where is not None:  # some episodes have ended: drop individuals with none left
+            keep = alive[rows].any(axis=1)
+            if not keep.all():
+                kept = np.flatnonzero(keep)
+                actor, grid, rows = actor.subset(kept), grid[kept], rows[kept]
+                flat = grid.reshape(len(rows) * n_ep, -1)
+                lines = np.searchsorted(rows, slots // n_ep) * n_ep + slots % n_ep
+                where = None if slots.size == flat.shape[0] else lines
+        actions, finite = actor.act(grid, step)
+        if np.count_nonzero(finite) < finite.size:
+            bad = ~finite.reshape(-1)
+            if where is not None:
+                bad = bad[where]
+            if bad.any():
+                fail(bad, "NaN/inf in the policy output")
+                end(failed[slots // n_ep])
+                if not slots.size:
+                    break
+        actions = actions.reshape(flat.shape[0], *actions.shape[2:])
+        live_actions = actions if where is None else actions[where]
         if recorder is not None:
-            seen = grid[live]
+            seen = flat.copy() if where is None else flat[where]
         obs, rewards, done = lockstep.step(live_actions)
         if recorder is not None:
             recorder.add(slots, seen, live_actions, rewards)
         step += 1
-        returns.flat[slots] += rewards
-        lengths.flat[slots] += 1
-        fail(slots[~np.isfinite(obs).all(axis=1)], "NaN/inf in the observation", step)
-        fail(slots[~np.isfinite(rewards)], "NaN/inf in the reward", step)
-        grid[live] = obs
-        end(done | failed[slots // n_ep])
+        running += rewards
+        failures = False
+        if np.count_nonzero(np.isfinite(obs)) < obs.size:
+            fail(~np.isfinite(obs).all(axis=1), "NaN/inf in the observation")
+            failures = True
+        if np.count_nonzero(np.isfinite(rewards)) < rewards.size:
+            fail(~np.isfinite(rewards), "NaN/inf in the reward")
+            failures = True
+        if where is None:
+            flat[...] = obs
+        else:  # each line moved as one opaque item: a fraction of the cost of a 2-d scatter
+            _lines(flat)[where] = _lines(np.ascontiguousarray(obs, dtype=flat.dtype))
+        finished = done | failed[slots // n_ep] if failures else done
+        if np.count_nonzero(finished):
+            end(finished)
     trajectories = recorder.trajectories(n_ind, n_ep) if recorder is not None else []
     return Episodes(returns, lengths, failed, reasons, trajectories)

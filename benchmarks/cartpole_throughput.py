@@ -1,0 +1,280 @@
+"""CartPole-v1 evaluation throughput: evolve against neat-python, a naive loop and the bare env.
+
+All on this machine, in this one invocation, population 150 x 5 episodes on 2 worker processes:
+
+- evolve: the built-in `cartpole` preset's GA on evolve's process pool. Generation 0 is the random
+  initial population (most episodes short); the steady state is the population after
+  `--generations` generations of learning (most episodes at the 500-step limit).
+- neat-python: a typical run (`benchmarks/support/neat_cartpole.py`): `neat.Population`,
+  `ParallelEvaluator(2, eval_genome)`, `FeedForwardNetwork.create` + `activate` on 5 gymnasium
+  episodes per genome; its generation 0 and its population after `--generations` generations.
+- naive: evolve's two populations again, one `gym.make` env and a per-step numpy forward pass per
+  individual, mapped over a `multiprocessing.Pool(2)`.
+- bare: gymnasium's `CartPoleVectorEnv` alone, random actions, at the same number of envs
+  (population x episodes = 750): 750 envs in one process (1 core), and 2 processes of 375 (2 cores).
+
+Only evaluation is timed (the algorithms' own work between generations is not). Every measurement
+is repeated `--repeats` times, interleaved (other work shares the machine), and the median kept.
+
+    python benchmarks/cartpole_throughput.py            # 20 generations, 5 repeats (~3 min)
+    python benchmarks/cartpole_throughput.py --smoke    # tiny, for CI
+    python benchmarks/cartpole_throughput.py --set evaluation.chunks_per_worker=1
+"""
+
+import argparse
+import multiprocessing
+import random
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import neat
+import numpy as np
+from support import neat_cartpole
+from support.measure import evolve_config, machine, median, rate, table
+
+from evolve import seeding
+from evolve.algorithms import ALGORITHMS
+from evolve.evaluation import Evaluator, Setup
+
+# --- the naive baseline: one individual at a time, one step at a time -------------------------
+
+_naive_sizes: tuple[int, ...] = ()
+_naive_steps = 500
+
+
+def _naive_init(sizes: tuple[int, ...], max_steps: int) -> None:
+    global _naive_sizes, _naive_steps
+    _naive_sizes, _naive_steps = sizes, max_steps
+
+
+def _naive_individual(flat: np.ndarray, seeds: Sequence[int]) -> tuple[float, int]:
+    """Mean return and env steps of one MLP individual (tanh hidden layers, sigmoid-unit head)."""
+    layers, offset = [], 0
+    for i, o in zip(_naive_sizes[:-1], _naive_sizes[1:], strict=True):
+        w = flat[offset : offset + i * o].reshape(i, o)
+        b = flat[offset + i * o : offset + i * o + o]
+        layers.append((w, b))
+        offset += i * o + o
+    env = gym.make("CartPole-v1", max_episode_steps=_naive_steps)
+    total, steps = 0.0, 0
+    for seed in seeds:
+        obs, _ = env.reset(seed=int(seed))
+        done = False
+        while not done:
+            h = obs
+            for k, (w, b) in enumerate(layers):
+                h = h @ w + b
+                if k < len(layers) - 1:
+                    h = np.tanh(h)
+            obs, reward, terminated, truncated, _ = env.step(0 if h[0] >= 0 else 1)
+            total += float(reward)
+            steps += 1
+            done = terminated or truncated
+    env.close()
+    return total / len(seeds), steps
+
+
+def _naive_task(args: tuple[np.ndarray, list[int]]) -> tuple[float, int]:
+    return _naive_individual(*args)
+
+
+# --- the bare vector env ------------------------------------------------------------------------
+
+_bare: Any = None
+_bare_actions: list[np.ndarray] = []
+
+
+def _bare_init(n_envs: int, max_steps: int) -> None:
+    global _bare, _bare_actions
+    _bare = gym.make_vec(
+        "CartPole-v1",
+        num_envs=n_envs,
+        vectorization_mode="vector_entry_point",
+        max_episode_steps=max_steps,
+    ).unwrapped
+    _bare.reset(seed=0)
+    rng = np.random.default_rng(0)
+    _bare_actions = [rng.integers(0, 2, size=n_envs) for _ in range(64)]
+
+
+def _bare_steps(steps: int) -> float:
+    """Step the bare vector env `steps` times; returns the seconds it took."""
+    start = time.perf_counter()
+    step, actions = _bare.step, _bare_actions
+    for t in range(steps):
+        step(actions[t % 64])
+    return time.perf_counter() - start
+
+
+def _bare_pool_task(steps: int) -> float:
+    return _bare_steps(steps)
+
+
+# --- measurements -------------------------------------------------------------------------------
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pop-size", type=int, default=150)
+    parser.add_argument("--episodes", type=int, default=5)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--generations", type=int, default=20, help="of learning, to steady state")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--bare-steps", type=int, default=2000, help="steps per bare-env timing")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="evolve config (--set)"
+    )
+    parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
+    args = parser.parse_args()
+    if args.smoke:
+        args.pop_size, args.generations, args.repeats, args.bare_steps = 10, 1, 1, 20
+    workers, episodes = args.workers, args.episodes
+    n_envs = args.pop_size * episodes
+
+    cfg, info = evolve_config("cartpole", [f"ga.pop_size={args.pop_size}", *args.set])
+    setup = Setup.from_config(cfg, info)
+    layout = setup.layout()
+    max_steps = setup.max_episode_steps
+    algo = ALGORITHMS["ga"](cfg.algorithm, layout, seeding.algorithm_generator(0))
+    neat_config = neat_cartpole.make_config(args.pop_size)
+    random.seed(0)  # neat-python draws from the global `random`
+    neat_population = neat.Population(neat_config)
+    if episodes != neat_cartpole.EPISODES:
+        raise SystemExit(f"the neat-python baseline plays {neat_cartpole.EPISODES} episodes")
+
+    ctx = multiprocessing.get_context("fork")
+    naive_pool = ctx.Pool(workers, _naive_init, (layout.sizes, max_steps))
+    bare_pool = ctx.Pool(workers, _bare_init, (n_envs // workers, max_steps))
+    chunks = cfg.evaluation.chunks_per_worker
+    with (
+        Evaluator(setup, "process", workers, chunks) as evaluator,
+        neat.ParallelEvaluator(workers, neat_cartpole.eval_genome) as neat_evaluator,
+    ):
+        evaluator.evaluate(algo.ask()[:2], [0])  # start the workers before timing
+
+        # Learning: evolve's GA and neat-python's run `--generations` generations (not timed).
+        evolve_gen0 = algo.ask().copy()
+        neat_gen0 = list(neat_population.population.items())
+        for generation in range(args.generations):
+            seeds = seeding.training_episode_seeds(0, generation, episodes)
+            algo.tell(evaluator.evaluate(algo.ask(), seeds).fitness)
+        neat_population.run(neat_evaluator.evaluate, args.generations)
+        evolve_steady = algo.ask().copy()
+        neat_steady = list(neat_population.population.items())
+        gen0_seeds = seeding.training_episode_seeds(0, 0, episodes)
+        steady_seeds = seeding.training_episode_seeds(0, args.generations, episodes)
+
+        def evolve_rate(params: np.ndarray, seeds: list[int]) -> tuple[float, int]:
+            start = time.perf_counter()
+            steps = evaluator.evaluate(params, seeds).env_steps
+            return steps / (time.perf_counter() - start), steps
+
+        def neat_rate(genomes: list[tuple[int, Any]]) -> tuple[float, int]:
+            start = time.perf_counter()
+            neat_evaluator.evaluate(genomes, neat_config)
+            elapsed = time.perf_counter() - start
+            steps = round(episodes * sum(g.fitness for _, g in genomes))  # reward 1 per step
+            return steps / elapsed, steps
+
+        def naive_rate(params: np.ndarray, seeds: list[int]) -> tuple[float, int]:
+            start = time.perf_counter()
+            out = naive_pool.map(_naive_task, [(p, seeds) for p in params])
+            return sum(s for _, s in out) / (time.perf_counter() - start), sum(s for _, s in out)
+
+        def bare_one_core() -> tuple[float, int]:
+            seconds = _bare_steps(args.bare_steps)
+            return n_envs * args.bare_steps / seconds, n_envs * args.bare_steps
+
+        def bare_cores() -> tuple[float, int]:
+            start = time.perf_counter()
+            bare_pool.map(_bare_pool_task, [args.bare_steps] * workers, chunksize=1)
+            steps = (n_envs // workers) * workers * args.bare_steps
+            return steps / (time.perf_counter() - start), steps
+
+        _bare_init(n_envs, max_steps)
+        measures: dict[str, Callable[[], tuple[float, int]]] = {
+            "evolve steady": lambda: evolve_rate(evolve_steady, steady_seeds),
+            "evolve gen0": lambda: evolve_rate(evolve_gen0, gen0_seeds),
+            "neat steady": lambda: neat_rate(neat_steady),
+            "neat gen0": lambda: neat_rate(neat_gen0),
+            "naive steady": lambda: naive_rate(evolve_steady, steady_seeds),
+            "naive gen0": lambda: naive_rate(evolve_gen0, gen0_seeds),
+            "bare 1": bare_one_core,
+            "bare 2": bare_cores,
+        }
+        bare_cores()  # start the bare pool's workers
+        rates: dict[str, list[float]] = {name: [] for name in measures}
+        steps: dict[str, int] = {}
+        for _ in range(args.repeats):
+            for name, measure in measures.items():
+                value, steps[name] = measure()
+                rates[name].append(value)
+    naive_pool.terminate()
+    bare_pool.terminate()
+    r = {name: median(values) for name, values in rates.items()}
+
+    print(
+        f"CartPole-v1 evaluation, population {args.pop_size} x {episodes} episodes, "
+        f"{workers} workers (evolve chunks_per_worker={chunks}); steady state after "
+        f"{args.generations} generations; env steps/s, median of {args.repeats}"
+    )
+    print(machine())
+
+    def ratio(a: str, b: str, percent: bool = False) -> str:
+        value = r[a] / r[b]
+        return f"{value:.0%}" if percent else f"{value:.1f}x"
+
+    def goal(a: str, b: str, target: float, percent: bool = False) -> str:
+        met = "met" if r[a] / r[b] >= target else "MISSED"
+        return f">= {target:.0%} {met}" if percent else f">= {target:g}x {met}"
+
+    bare2 = f"bare CartPoleVectorEnv, {workers} x {n_envs // workers} envs, {workers} cores"
+    rows = [
+        ["evolve", rate(r["evolve steady"]), rate(r["evolve gen0"]), ""],
+        [
+            f"neat-python ParallelEvaluator({workers})",
+            rate(r["neat steady"]),
+            rate(r["neat gen0"]),
+            "",
+        ],
+        [
+            f"naive gym.make loop, Pool({workers})",
+            rate(r["naive steady"]),
+            rate(r["naive gen0"]),
+            "",
+        ],
+        [f"bare CartPoleVectorEnv, {n_envs} envs, 1 core", rate(r["bare 1"]), "", ""],
+        [bare2, rate(r["bare 2"]), "", ""],
+        [
+            "evolve / neat-python",
+            ratio("evolve steady", "neat steady"),
+            ratio("evolve gen0", "neat gen0"),
+            f"{goal('evolve steady', 'neat steady', 50)}; "
+            f"gen 0 {goal('evolve gen0', 'neat gen0', 10)}",
+        ],
+        [
+            f"evolve / bare env on {workers} cores",
+            ratio("evolve steady", "bare 2", True),
+            "",
+            goal("evolve steady", "bare 2", 0.6, True),
+        ],
+        [
+            "evolve / naive loop",
+            ratio("evolve steady", "naive steady"),
+            ratio("evolve gen0", "naive gen0"),
+            "",
+        ],
+        [
+            "env steps per evaluation (evolve, neat-python)",
+            f"{steps['evolve steady']:,}, {steps['neat steady']:,}",
+            f"{steps['evolve gen0']:,}, {steps['neat gen0']:,}",
+            "",
+        ],
+    ]
+    print(table(["env steps/s", "steady state", "generation 0", "target"], rows))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Shared pieces of the benchmarks (not a benchmark: `.ci/run` runs only `benchmarks/*.py`)."""

@@ -1,0 +1,74 @@
+"""Small helpers shared by the benchmarks: evolve configs, medians, the machine line, tables."""
+
+import os
+import platform
+import statistics
+from collections.abc import Sequence
+
+import numpy as np
+
+from evolve import config
+from evolve.config import Config
+from evolve.envs import EnvInfo
+
+
+def evolve_config(preset: str | None, assignments: Sequence[str]) -> tuple[Config, EnvInfo]:
+    """A resolved config: a preset (or the defaults), then `--set SECTION.KEY=VALUE` assignments."""
+    sources = config.load_source(preset)
+    for text in assignments:
+        config.apply_assignment(sources, text)
+    return config.resolve(config.build(sources), sources)
+
+
+def median(values: Sequence[float]) -> float:
+    """The median (repeats are medians: other work shares the machine)."""
+    return float(statistics.median(values))
+
+
+def machine() -> str:
+    """One line naming the machine, numpy and its BLAS kernel (when threadpoolctl is there)."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    blas = ""
+    try:
+        from threadpoolctl import threadpool_info
+
+        info = [i for i in threadpool_info() if i.get("user_api") == "blas"]
+        if info:
+            blas = f", {info[0].get('internal_api')} {info[0].get('architecture')}"
+    except ImportError:
+        pass
+    coretype = os.environ.get("OPENBLAS_CORETYPE")
+    forced = f", OPENBLAS_CORETYPE={coretype}" if coretype else ""
+    return (
+        f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, "
+        f"numpy {np.__version__}{blas}{forced}"
+    )
+
+
+def table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A plain-text table: the first column left-aligned, the others right-aligned."""
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    lines = []
+    for r in [header, *rows]:
+        cells = [str(r[0]).ljust(widths[0])]
+        cells += [str(c).rjust(w) for c, w in zip(r[1:], widths[1:], strict=True)]
+        lines.append("  ".join(cells).rstrip())
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def rate(value: float) -> str:
+    """Steps per second, readable."""
+    if value >= 1e6:
+        return f"{value / 1e6:.2f}M"
+    return f"{value / 1e3:.0f}k"
+
+
+def verdict(ratio: float, target: float) -> str:
+    """`12.3x (target >= 10x: met)`."""
+    return f"{'met' if ratio >= target else 'MISSED'}"

@@ -1,15 +1,12 @@
 """The CLI through subprocess, with tiny budgets."""
 
 import json
-import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
-from conftest import TESTS, run_cli
+from conftest import LONG_RUN, TESTS, run_cli, start_cli, wait_for_rows
 
 TINY = [
     "--generations",
@@ -184,34 +181,8 @@ def alive(pid):
 
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_signals_exit_with_their_code_and_leave_no_process(tmp_path, sig, code):
-    env = dict(os.environ, PYTHONPATH=str(TESTS))
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "evolve",
-            "run",
-            "--generations",
-            "100000",
-            "--target",
-            "inf",
-            "--workers",
-            "2",
-            "--name",
-            "long",
-        ],
-        cwd=tmp_path,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    history = tmp_path / "populations" / "long" / "history.csv"
-    deadline = time.time() + 60
-    while time.time() < deadline and not (
-        history.exists() and len(history.read_text().splitlines()) > 2
-    ):
-        time.sleep(0.1)
+    proc = start_cli(*LONG_RUN, "--workers", "2", "--name", "long", cwd=tmp_path)
+    wait_for_rows(tmp_path / "populations" / "long", 2, proc)
     workers = children_of(proc.pid)
     assert workers, "the run should have worker processes"
     proc.send_signal(sig)

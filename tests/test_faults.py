@@ -4,11 +4,10 @@ import errno
 import os
 import signal
 import subprocess
-import sys
 import time
 
 import pytest
-from conftest import TESTS, run_cli
+from conftest import LONG_RUN, run_cli, start_cli, wait_for_rows
 from test_cli import alive, children_of, one_line_error
 
 from evolve import cli, store
@@ -106,32 +105,17 @@ def test_a_chunk_that_always_kills_its_worker_fails_after_bounded_retries(tmp_pa
 
 
 def test_workers_exit_when_the_main_process_is_killed(tmp_path):
-    env = dict(os.environ, PYTHONPATH=str(TESTS))
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "evolve",
-            "run",
-            "--generations",
-            "100000",
-            "--target",
-            "inf",
-            "--workers",
-            "2",
-            "--name",
-            "orphan",
-        ],
+    proc = start_cli(
+        *LONG_RUN,
+        "--workers",
+        "2",
+        "--name",
+        "orphan",
         cwd=tmp_path,
-        env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    history_path = tmp_path / "populations" / "orphan" / "history.csv"
-    deadline = time.time() + 30
-    while not (history_path.exists() and len(history_path.read_text().splitlines()) > 2):
-        assert time.time() < deadline
-        time.sleep(0.05)
+    wait_for_rows(tmp_path / "populations" / "orphan", 2)
     workers = children_of(proc.pid)
     assert len(workers) == 2
     proc.send_signal(signal.SIGKILL)

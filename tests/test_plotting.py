@@ -1,15 +1,12 @@
 """Fitness figures: the plotted data is the history, every x axis, formats, aggregation, bad input."""
 
 import math
-import os
 import signal
 import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
-from conftest import TESTS, run_cli
+from conftest import LONG_RUN, run_cli, start_cli, wait_for_rows
 from matplotlib.colors import to_rgba
 
 from evolve import plotting
@@ -290,39 +287,21 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path):
 
 
 def test_plot_of_a_real_run_in_progress(tmp_path):
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "evolve",
-            "run",
-            "--generations",
-            "100000",
-            "--target",
-            "inf",
-            "--pop-size",
-            "10",
-            "--episodes",
-            "2",
-            "--backend",
-            "serial",
-            "--name",
-            "live",
-        ],
+    proc = start_cli(
+        *LONG_RUN,
+        "--pop-size",
+        "10",
+        "--episodes",
+        "2",
+        "--backend",
+        "serial",
+        "--name",
+        "live",
         cwd=tmp_path,
-        env=dict(os.environ, PYTHONPATH=str(TESTS)),
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
     )
     try:
-        history = tmp_path / "populations" / "live" / "history.csv"
-        deadline = time.time() + 60
-        while time.time() < deadline and not (
-            history.exists() and len(history.read_text().splitlines()) > 3
-        ):
-            assert proc.poll() is None, f"the run ended early: {proc.communicate()[1]}"
-            time.sleep(0.05)
+        wait_for_rows(tmp_path / "populations" / "live", 3, proc)
         fig = plotting.figure([tmp_path / "populations" / "live"], x="env_steps")
         ys = by_gid(fig, "live:best").get_ydata()
         assert len(ys) >= 3

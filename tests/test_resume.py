@@ -5,13 +5,11 @@ import json
 import os
 import random
 import signal
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
-from conftest import TESTS, run_cli
+from conftest import rows_written, run_cli, start_cli, wait_for_rows
 from test_store import MARKER, planted_files
 
 import evolve
@@ -71,21 +69,9 @@ def test_half_then_resume_with_other_workers_equals_straight(tmp_path, straight)
 
 
 def start(tmp_path, *extra):
-    env = dict(os.environ, PYTHONPATH=str(TESTS))
-    return subprocess.Popen(
-        [sys.executable, "-m", "evolve", "run", *RUN, "--workers", "2", "--name", "k", *extra],
-        cwd=tmp_path,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
+    return start_cli(
+        "run", *RUN, "--workers", "2", "--name", "k", *extra, cwd=tmp_path, start_new_session=True
     )
-
-
-def rows_written(run_dir):
-    path = run_dir / "history.csv"
-    return len(path.read_text().splitlines()) - 1 if path.exists() else 0
 
 
 @pytest.mark.parametrize("rows", [0, 4, 9])
@@ -112,9 +98,7 @@ def test_signal_writes_a_final_checkpoint_then_resume_equals_straight(
 ):
     run_dir = tmp_path / "populations" / "k"
     proc = start(tmp_path)
-    deadline = time.time() + 30
-    while rows_written(run_dir) < 3 and time.time() < deadline:
-        time.sleep(0.01)
+    wait_for_rows(run_dir, 3, proc)
     os.kill(proc.pid, sig)
     _, stderr = proc.communicate(timeout=30)
     assert proc.returncode == code, stderr
@@ -276,9 +260,7 @@ def test_a_second_signal_exits_at_once_and_leaves_no_worker(tmp_path):
 
     run_dir = tmp_path / "populations" / "k"
     proc = start(tmp_path, "--generations", "100000")
-    deadline = time.time() + 30
-    while rows_written(run_dir) < 2 and time.time() < deadline:
-        time.sleep(0.01)
+    wait_for_rows(run_dir, 2, proc)
     workers = children_of(proc.pid)
     os.kill(proc.pid, signal.SIGINT)
     time.sleep(0.05)

@@ -211,3 +211,26 @@ def test_reinforce_solves_cartpole_within_its_budget(tmp_path):
     config_text = (tmp_path / "populations" / "pg" / "config.toml").read_text()
     assert "hidden = [5]" in config_text and 'activation = "elu"' in config_text
     assert "discount = 0.95" in config_text and "episodes = 10" in config_text
+
+
+def test_progress_line_shows_generation_best_mean_steps_rate_and_time():
+    import io
+
+    from evolve.history import Row
+    from evolve.progress import ProgressLine
+
+    out = io.StringIO()
+    line = ProgressLine(out)
+    line.end_generation(Row(3, 1_234_567, 600, 2.5, 500.0, 123.25, 100.0, 5.0, 9.0, 0, 498.5))
+    text = out.getvalue()
+    assert text.endswith("\n") and text.count("\n") == 1
+    for part in (
+        "gen    3",
+        "best   500.00",
+        "mean   123.25",
+        "env steps  1.23M",
+        "steps/s",
+        "2.5s",
+        "held-out   498.50",
+    ):
+        assert part in text, (part, text)

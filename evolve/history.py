@@ -5,6 +5,7 @@ empty cell means "not measured" (e.g. `eval_return` on generations without a hel
 """
 
 import csv
+import io
 import math
 import os
 from collections.abc import Sequence
@@ -112,10 +113,39 @@ class HistoryWriter(CsvAppender):
         self.append([*astuple(row), *(values.get(c) for c in self.extra)])
 
 
-def read(path: Path) -> list[dict[str, str]]:
-    """The rows of a history file as dicts of strings (header keys)."""
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
+def read_columns(path: Path, allow_empty: bool = False) -> dict[str, np.ndarray]:
+    """Every column of a history file as float64 arrays (NaN for empty cells).
+
+    A last line without its newline is still being written and is left out, so a run in progress
+    reads cleanly. A missing file, a foreign header, a cell that is not a number, or (unless
+    `allow_empty`) no row at all is a `UsageError` naming the file.
+    """
+    try:
+        with open(path, newline="") as f:
+            text = f.read()
+    except FileNotFoundError as exc:
+        if allow_empty:
+            return {name: np.zeros(0) for name in COLUMNS}
+        raise UsageError(f"{path}: missing (no generation has ended yet)") from exc
+    except (OSError, UnicodeDecodeError) as exc:
+        raise UsageError(f"{path}: cannot read: {exc}") from exc
+    complete = text[: text.rfind("\n") + 1]
+    reader = csv.DictReader(io.StringIO(complete, newline=""))
+    header = reader.fieldnames or []
+    missing = [name for name in COLUMNS if name not in header]
+    if missing:
+        raise UsageError(f"{path}: not a history file (no column {missing[0]!r})")
+    values: dict[str, list[float]] = {name: [] for name in header}
+    for line, row in enumerate(reader, start=2):
+        for name in header:
+            cell = row.get(name)
+            try:
+                values[name].append(math.nan if cell in ("", None) else float(cell))
+            except ValueError as exc:
+                raise UsageError(f"{path}, line {line}: {name} = {cell!r}: not a number") from exc
+    if not values["generation"] and not allow_empty:
+        raise UsageError(f"{path}: no generations recorded yet")
+    return {name: np.asarray(column, dtype=np.float64) for name, column in values.items()}
 
 
 def truncate(path: Path, generations: int, expect_rows: int | None = None) -> None:

@@ -16,9 +16,7 @@ without pyplot, so they never need a display:
 >>> save(fig, "plots/a-vs-b.svg")  # doctest: +SKIP
 """
 
-import csv
 import dataclasses
-import io
 import math
 import os
 from collections.abc import Sequence
@@ -38,7 +36,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import EngFormatter, MaxNLocator
 
-from evolve import config, envs, rundir
+from evolve import config, envs, history, rundir
 from evolve.config import Config
 from evolve.errors import UsageError
 from evolve.results import Run
@@ -55,7 +53,6 @@ X_AXES = {
 FORMATS = (".png", ".svg", ".pdf")
 """Output formats `save` writes, by file extension."""
 
-NEEDED = ("generation", "env_steps", "seconds", "best", "mean", "median", "std", "eval_return")
 
 # Okabe & Ito's palette, distinguishable with the common colour-vision deficiencies. Yellow is
 # last: it reads poorly on white.
@@ -120,38 +117,11 @@ class RunHistory:
         return self.config.run.seed
 
 
-def _parse(path: Path) -> dict[str, np.ndarray]:
-    try:
-        with open(path, newline="") as f:
-            text = f.read()
-    except FileNotFoundError as exc:
-        raise UsageError(f"{path}: missing (no generation has ended yet)") from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UsageError(f"{path}: cannot read: {exc}") from exc
-    complete = text[: text.rfind("\n") + 1]  # a last line without its newline is being written
-    reader = csv.DictReader(io.StringIO(complete, newline=""))
-    header = reader.fieldnames or []
-    missing = [name for name in NEEDED if name not in header]
-    if missing:
-        raise UsageError(f"{path}: not a history file (no column {missing[0]!r})")
-    values: dict[str, list[float]] = {name: [] for name in header}
-    for line, row in enumerate(reader, start=2):
-        for name in header:
-            cell = row.get(name)
-            try:
-                values[name].append(math.nan if cell in ("", None) else float(cell))
-            except ValueError as exc:
-                raise UsageError(f"{path}, line {line}: {name} = {cell!r}: not a number") from exc
-    if not values["generation"]:
-        raise UsageError(f"{path}: no generations recorded yet")
-    return {name: np.asarray(column, dtype=np.float64) for name, column in values.items()}
-
-
 def read_run(path: str | os.PathLike[str]) -> RunHistory:
     """Read a run directory's `config.toml` and `history.csv`; `UsageError` names what is wrong."""
     run_dir = rundir.find(Path(path).parent, Path(path).name)
     cfg = config.load_file(run_dir / rundir.CONFIG_FILE)
-    return RunHistory(run_dir.name, run_dir, cfg, _parse(run_dir / HISTORY_FILE))
+    return RunHistory(run_dir.name, run_dir, cfg, history.read_columns(run_dir / HISTORY_FILE))
 
 
 def _history(run: "str | os.PathLike[str] | RunHistory | Run") -> RunHistory:

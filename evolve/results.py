@@ -65,19 +65,9 @@ class Run:
         return Policy(Setup.from_config(self.config, self.env), self.path)
 
 
-def _float(cell: str) -> float:
-    try:
-        return float(cell) if cell else math.nan
-    except ValueError:
-        return math.nan
-
-
 def read_history(run_dir: Path) -> dict[str, np.ndarray]:
-    """`history.csv` as columns of floats (empty if the run has no row yet)."""
-    path = run_dir / "history.csv"
-    rows = history.read(path) if path.exists() else []
-    columns = list(rows[0]) if rows else list(history.COLUMNS)
-    return {c: np.array([_float(r.get(c) or "") for r in rows], dtype=np.float64) for c in columns}
+    """`history.csv` as columns of floats (empty arrays if the run has no row yet)."""
+    return history.read_columns(run_dir / "history.csv", allow_empty=True)
 
 
 def load_run(path: str | Path) -> Run:

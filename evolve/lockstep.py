@@ -72,19 +72,22 @@ class SubEnvLoop:
     def step(self, actions: np.ndarray) -> Step:
         """Step each live env with its action."""
         n = len(self._live)
-        rewards = np.empty(n, dtype=np.float64)
-        done = np.empty(n, dtype=bool)
-        obs = []
+        # Python ints for Discrete actions (one `tolist`), the rows of the array for Box actions.
+        chosen = actions.tolist() if self._discrete else list(actions)
+        obs, rewards, done = [], [], []
         try:
-            for i, env in enumerate(self._live):
-                action = int(actions[i]) if self._discrete else actions[i]
+            for env, action in zip(self._live, chosen, strict=True):
                 o, r, terminated, truncated, _ = env.step(action)
                 obs.append(o)
-                rewards[i] = r
-                done[i] = terminated or truncated
+                rewards.append(r)
+                done.append(terminated or truncated)
         except Exception as exc:
             raise _fault(self._env_id, exc) from exc
-        return np.asarray(obs, dtype=np.float32).reshape(n, -1), rewards, done
+        return (
+            np.asarray(obs, dtype=np.float32).reshape(n, -1),
+            np.array(rewards, dtype=np.float64),
+            np.array(done, dtype=bool),
+        )
 
     def keep(self, mask: np.ndarray) -> None:
         """Drop the envs of finished slots from the live list."""

@@ -1,0 +1,115 @@
+"""Compiled NEAT against neat-python's own evaluation, on the same genomes and the same episodes.
+
+A typical neat-python CartPole-v1 run (`benchmarks/support/neat_cartpole.py`: population 150,
+`ParallelEvaluator(2)`, 5 episodes per genome) evolves for `--generations` generations (not
+timed); its population is then evaluated, `--repeats` times each, interleaved, both ways on the
+same 5 episode seeds:
+
+- neat-python: `ParallelEvaluator(2, eval_genome)`, i.e. `FeedForwardNetwork.create` + `activate`
+  per step, in 2 processes;
+- evolve: the genomes compiled (`evolve.neat_network.compile_genome`, in this process, timed) and
+  played in lockstep by evolve's process pool with 2 workers (`NEATActor`, `rollout.play`, the
+  numpy `CartPoleVectorEnv` through `lockstep.open_lockstep`), arg-max of the 2 outputs as in
+  `eval_genome`.
+
+The table gives median env steps/s, the ratio (target: >= 20x), and how many genomes got the same
+fitness both ways (the compiled networks agree with neat-python within a few ulps, so an episode
+may rarely part ways at a knife-edge action).
+
+    python benchmarks/neat_compiled.py            # 10 generations, 5 repeats
+    python benchmarks/neat_compiled.py --smoke    # tiny, for CI
+"""
+
+import argparse
+import random
+import time
+
+import neat
+import numpy as np
+from support import neat_cartpole
+from support.measure import evolve_config, machine, median, rate, table
+
+from evolve.evaluation import Evaluator, Setup
+from evolve.neat_network import compile_genome
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pop-size", type=int, default=150)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--generations", type=int, default=10, help="of neat-python learning")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="evolve config (--set)"
+    )
+    parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
+    args = parser.parse_args()
+    if args.smoke:
+        args.pop_size, args.generations, args.repeats = 10, 1, 1
+    workers, seeds = args.workers, list(neat_cartpole.SEEDS)
+    neat_config = neat_cartpole.make_config(args.pop_size)
+    random.seed(0)  # neat-python draws from the global `random`
+    population = neat.Population(neat_config)
+
+    cfg, info = evolve_config(None, ["env.id=CartPole-v1", *args.set])
+    setup = Setup(
+        info=info,
+        max_episode_steps=cfg.env.max_episode_steps,
+        hidden=(),
+        activation="tanh",
+        action_std=0.1,
+        vector_env=cfg.evaluation.vector_env,
+        neat_outputs=int(neat_config.genome_config.num_outputs),
+    )
+    chunks = cfg.evaluation.chunks_per_worker
+    neat_rates: list[float] = []
+    evolve_rates: list[float] = []
+    play_rates: list[float] = []
+    with (
+        neat.ParallelEvaluator(workers, neat_cartpole.eval_genome) as neat_evaluator,
+        Evaluator(setup, "process", workers, chunks) as evaluator,
+    ):
+        population.run(neat_evaluator.evaluate, args.generations)
+        genomes = list(population.population.items())
+        evaluator.evaluate([compile_genome(genomes[0][1], neat_config)], seeds[:1])  # start
+        for _ in range(args.repeats):
+            start = time.perf_counter()
+            neat_evaluator.evaluate(genomes, neat_config)
+            elapsed = time.perf_counter() - start
+            neat_fitness = np.array([g.fitness for _, g in genomes])
+            neat_steps = round(len(seeds) * neat_fitness.sum())  # reward 1 per step
+            neat_rates.append(neat_steps / elapsed)
+
+            start = time.perf_counter()
+            compiled = [compile_genome(g, neat_config) for _, g in genomes]
+            played = time.perf_counter()
+            result = evaluator.evaluate(compiled, seeds)
+            end = time.perf_counter()
+            evolve_rates.append(result.env_steps / (end - start))
+            play_rates.append(result.env_steps / (end - played))
+    same = int(np.sum(result.fitness == neat_fitness))
+    ratio = median(evolve_rates) / median(neat_rates)
+    nodes = [len(g.nodes) for _, g in genomes]
+    links = [sum(c.enabled for c in g.connections.values()) for _, g in genomes]
+    print(
+        f"NEAT on CartPole-v1: {len(genomes)} neat-python genomes after {args.generations} "
+        f"generations (median {median(nodes):.0f} nodes, {median(links):.0f} enabled links), "
+        f"{len(seeds)} episodes each, {workers} workers; env steps/s, median of {args.repeats}"
+    )
+    print(machine())
+    rows = [
+        [f"neat-python ParallelEvaluator({workers})", rate(median(neat_rates)), f"{neat_steps:,}"],
+        ["evolve compiled, compile + play", rate(median(evolve_rates)), f"{result.env_steps:,}"],
+        ["evolve compiled, play only", rate(median(play_rates)), ""],
+        [
+            "evolve / neat-python (compile + play)",
+            f"{ratio:.1f}x",
+            f">= 20x {'met' if ratio >= 20 else 'MISSED'}",
+        ],
+        ["genomes with the same fitness both ways", f"{same} of {len(genomes)}", ""],
+    ]
+    print(table(["", "env steps/s", "steps / target"], rows))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,100 @@
+"""Pool scaling on envs without a vector version: Acrobot-v1 and LunarLander-v3, 1 vs 2 workers.
+
+Each env's default GA population (random initial policies; `--pop-size` x `--episodes`) is
+evaluated on evolve's process pool with 1 and with 2 workers (a loop of single envs per worker,
+`evaluation.chunks_per_worker` chunks per worker), interleaved, `--repeats` times; the table gives
+median env steps/s and the speed-up of 2 workers over 1 (target: >= 1.85x). LunarLander-v3 needs
+box2d: `pip install '.[box2d]'`; without it, its row says so.
+
+    python benchmarks/pool_scaling.py              # 60 x 3 episodes, 5 repeats (~2 min)
+    python benchmarks/pool_scaling.py --smoke      # tiny, for CI
+"""
+
+import argparse
+import time
+
+from support.measure import evolve_config, machine, median, rate, table
+
+from evolve import seeding
+from evolve.algorithms import ALGORITHMS
+from evolve.errors import UsageError
+from evolve.evaluation import Evaluator, Setup
+
+ENVS = {"Acrobot-v1": "acrobot", "LunarLander-v3": None}  # env -> preset
+
+
+def box2d_missing() -> str | None:
+    """Why LunarLander cannot run here, or None."""
+    try:
+        import Box2D  # noqa: F401
+    except ImportError:
+        return "skipped: box2d is not installed (pip install '.[box2d]')"
+    return None
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pop-size", type=int, default=60)
+    parser.add_argument("--episodes", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="evolve config (--set)"
+    )
+    parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
+    args = parser.parse_args()
+    assignments = [f"ga.pop_size={args.pop_size}", f"evaluation.episodes={args.episodes}"]
+    if args.smoke:
+        args.repeats = 1
+        assignments = ["ga.pop_size=4", "evaluation.episodes=1", "env.max_episode_steps=30"]
+    rows = []
+    for env_id, preset in ENVS.items():
+        missing = box2d_missing() if env_id.startswith("LunarLander") else None
+        if missing:
+            rows.append([env_id, "", "", "", "", missing])
+            continue
+        try:
+            cfg, info = evolve_config(preset, [f"env.id={env_id}", *assignments, *args.set])
+        except UsageError as exc:
+            rows.append([env_id, "", "", "", "", f"skipped: {exc}"])
+            continue
+        setup = Setup.from_config(cfg, info)
+        algo = ALGORITHMS["ga"](cfg.algorithm, setup.layout(), seeding.algorithm_generator(0))
+        params = algo.ask()
+        seeds = seeding.training_episode_seeds(0, 0, cfg.evaluation.episodes)
+        chunks = cfg.evaluation.chunks_per_worker
+        evaluators = {w: Evaluator(setup, "process", w, chunks) for w in (1, 2)}
+        rates: dict[int, list[float]] = {1: [], 2: []}
+        try:
+            for evaluator in evaluators.values():
+                evaluator.evaluate(params[:1], seeds[:1])  # start the workers
+            for _ in range(args.repeats):
+                for workers, evaluator in evaluators.items():
+                    start = time.perf_counter()
+                    steps = evaluator.evaluate(params, seeds).env_steps
+                    rates[workers].append(steps / (time.perf_counter() - start))
+        finally:
+            for evaluator in evaluators.values():
+                evaluator.close()
+        one, two = median(rates[1]), median(rates[2])
+        speedup = two / one
+        rows.append(
+            [
+                env_id,
+                f"{steps:,}",
+                rate(one),
+                rate(two),
+                f"{speedup:.2f}x",
+                f">= 1.85x {'met' if speedup >= 1.85 else 'MISSED'}",
+            ]
+        )
+    print(
+        f"Pool scaling, GA generation 0 (population x episodes as below), evolve's process pool, "
+        f"env steps/s, median of {args.repeats}"
+    )
+    print(machine())
+    header = ["env", "steps/eval", "1 worker", "2 workers", "speed-up", "target"]
+    print(table(header, rows))
+
+
+if __name__ == "__main__":
+    main()

@@ -4,7 +4,8 @@ All on this machine, in this one invocation, population 150 x 5 episodes on 2 wo
 
 - evolve: the built-in `cartpole` preset's GA on evolve's process pool. Generation 0 is the random
   initial population (most episodes short); the steady state is the population after
-  `--generations` generations of learning (most episodes at the 500-step limit).
+  `--generations` generations of learning (most episodes at the 500-step limit). Measured with
+  the configured `evaluation.chunks_per_worker` and with each of `--chunks` (default: 1).
 - neat-python: a typical run (`benchmarks/support/neat_cartpole.py`): `neat.Population`,
   `ParallelEvaluator(2, eval_genome)`, `FeedForwardNetwork.create` + `activate` on 5 gymnasium
   episodes per genome; its generation 0 and its population after `--generations` generations.
@@ -18,10 +19,12 @@ is repeated `--repeats` times, interleaved (other work shares the machine), and 
 
     python benchmarks/cartpole_throughput.py            # 20 generations, 5 repeats (~3 min)
     python benchmarks/cartpole_throughput.py --smoke    # tiny, for CI
-    python benchmarks/cartpole_throughput.py --set evaluation.chunks_per_worker=1
+    python benchmarks/cartpole_throughput.py --chunks 1 2   # chunkings besides the default
 """
 
 import argparse
+import contextlib
+import functools
 import multiprocessing
 import random
 import time
@@ -32,7 +35,7 @@ import gymnasium as gym
 import neat
 import numpy as np
 from support import neat_cartpole
-from support.measure import evolve_config, machine, median, rate, table
+from support.measure import evolve_config, load, machine, median, rate, table
 
 from evolve import seeding
 from evolve.algorithms import ALGORITHMS
@@ -126,6 +129,14 @@ def main() -> None:
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="evolve config (--set)"
     )
+    parser.add_argument(
+        "--chunks",
+        type=int,
+        nargs="*",
+        default=[1],
+        metavar="N",
+        help="chunks_per_worker values to measure besides the configured one",
+    )
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
     args = parser.parse_args()
     if args.smoke:
@@ -147,12 +158,18 @@ def main() -> None:
     ctx = multiprocessing.get_context("fork")
     naive_pool = ctx.Pool(workers, _naive_init, (layout.sizes, max_steps))
     bare_pool = ctx.Pool(workers, _bare_init, (n_envs // workers, max_steps))
-    chunks = cfg.evaluation.chunks_per_worker
-    with (
-        Evaluator(setup, "process", workers, chunks) as evaluator,
-        neat.ParallelEvaluator(workers, neat_cartpole.eval_genome) as neat_evaluator,
-    ):
-        evaluator.evaluate(algo.ask()[:2], [0])  # start the workers before timing
+    chunkings = list(dict.fromkeys([cfg.evaluation.chunks_per_worker, *args.chunks]))
+    load_before = load()
+    with contextlib.ExitStack() as stack:
+        evaluators = {
+            c: stack.enter_context(Evaluator(setup, "process", workers, c)) for c in chunkings
+        }
+        neat_evaluator = stack.enter_context(
+            neat.ParallelEvaluator(workers, neat_cartpole.eval_genome)
+        )
+        for evaluator in evaluators.values():
+            evaluator.evaluate(algo.ask()[:2], [0])  # start the workers before timing
+        evaluator = evaluators[chunkings[0]]
 
         # Learning: evolve's GA and neat-python's run `--generations` generations (not timed).
         evolve_gen0 = algo.ask().copy()
@@ -166,9 +183,9 @@ def main() -> None:
         gen0_seeds = seeding.training_episode_seeds(0, 0, episodes)
         steady_seeds = seeding.training_episode_seeds(0, args.generations, episodes)
 
-        def evolve_rate(params: np.ndarray, seeds: list[int]) -> tuple[float, int]:
+        def evolve_rate(chunks: int, params: np.ndarray, seeds: list[int]) -> tuple[float, int]:
             start = time.perf_counter()
-            steps = evaluator.evaluate(params, seeds).env_steps
+            steps = evaluators[chunks].evaluate(params, seeds).env_steps
             return steps / (time.perf_counter() - start), steps
 
         def neat_rate(genomes: list[tuple[int, Any]]) -> tuple[float, int]:
@@ -194,9 +211,15 @@ def main() -> None:
             return steps / (time.perf_counter() - start), steps
 
         _bare_init(n_envs, max_steps)
-        measures: dict[str, Callable[[], tuple[float, int]]] = {
-            "evolve steady": lambda: evolve_rate(evolve_steady, steady_seeds),
-            "evolve gen0": lambda: evolve_rate(evolve_gen0, gen0_seeds),
+        measures: dict[str, Callable[[], tuple[float, int]]] = {}
+        for c in chunkings:
+            measures[f"evolve {c} steady"] = functools.partial(
+                evolve_rate, c, evolve_steady, steady_seeds
+            )
+            measures[f"evolve {c} gen0"] = functools.partial(
+                evolve_rate, c, evolve_gen0, gen0_seeds
+            )
+        measures |= {
             "neat steady": lambda: neat_rate(neat_steady),
             "neat gen0": lambda: neat_rate(neat_gen0),
             "naive steady": lambda: naive_rate(evolve_steady, steady_seeds),
@@ -217,10 +240,10 @@ def main() -> None:
 
     print(
         f"CartPole-v1 evaluation, population {args.pop_size} x {episodes} episodes, "
-        f"{workers} workers (evolve chunks_per_worker={chunks}); steady state after "
-        f"{args.generations} generations; env steps/s, median of {args.repeats}"
+        f"{workers} workers; steady state after {args.generations} generations; "
+        f"env steps/s, median of {args.repeats} (interleaved)"
     )
-    print(machine())
+    print(f"{machine()}; {load_before} before, {load()} after")
 
     def ratio(a: str, b: str, percent: bool = False) -> str:
         value = r[a] / r[b]
@@ -230,9 +253,15 @@ def main() -> None:
         met = "met" if r[a] / r[b] >= target else "MISSED"
         return f">= {target:.0%} {met}" if percent else f">= {target:g}x {met}"
 
-    bare2 = f"bare CartPoleVectorEnv, {workers} x {n_envs // workers} envs, {workers} cores"
+    def named(c: int) -> str:
+        default = " (default)" if c == cfg.evaluation.chunks_per_worker else ""
+        return f"evolve, chunks_per_worker={c}{default}"
+
     rows = [
-        ["evolve", rate(r["evolve steady"]), rate(r["evolve gen0"]), ""],
+        [named(c), rate(r[f"evolve {c} steady"]), rate(r[f"evolve {c} gen0"]), ""]
+        for c in chunkings
+    ]
+    rows += [
         [
             f"neat-python ParallelEvaluator({workers})",
             rate(r["neat steady"]),
@@ -246,33 +275,44 @@ def main() -> None:
             "",
         ],
         [f"bare CartPoleVectorEnv, {n_envs} envs, 1 core", rate(r["bare 1"]), "", ""],
-        [bare2, rate(r["bare 2"]), "", ""],
         [
-            "evolve / neat-python",
-            ratio("evolve steady", "neat steady"),
-            ratio("evolve gen0", "neat gen0"),
-            f"{goal('evolve steady', 'neat steady', 50)}; "
-            f"gen 0 {goal('evolve gen0', 'neat gen0', 10)}",
-        ],
-        [
-            f"evolve / bare env on {workers} cores",
-            ratio("evolve steady", "bare 2", True),
+            f"bare CartPoleVectorEnv, {workers} x {n_envs // workers} envs, {workers} cores",
+            rate(r["bare 2"]),
             "",
-            goal("evolve steady", "bare 2", 0.6, True),
-        ],
-        [
-            "evolve / naive loop",
-            ratio("evolve steady", "naive steady"),
-            ratio("evolve gen0", "naive gen0"),
-            "",
-        ],
-        [
-            "env steps per evaluation (evolve, neat-python)",
-            f"{steps['evolve steady']:,}, {steps['neat steady']:,}",
-            f"{steps['evolve gen0']:,}, {steps['neat gen0']:,}",
             "",
         ],
     ]
+    for c in chunkings:
+        e_steady, e_gen0 = f"evolve {c} steady", f"evolve {c} gen0"
+        rows += [
+            [
+                f"chunks_per_worker={c}: evolve / neat-python",
+                ratio(e_steady, "neat steady"),
+                ratio(e_gen0, "neat gen0"),
+                f"{goal(e_steady, 'neat steady', 50)}; gen 0 {goal(e_gen0, 'neat gen0', 10)}",
+            ],
+            [
+                f"chunks_per_worker={c}: evolve / bare env, {workers} cores",
+                ratio(e_steady, "bare 2", True),
+                "",
+                goal(e_steady, "bare 2", 0.6, True),
+            ],
+            [
+                f"chunks_per_worker={c}: evolve / naive loop",
+                ratio(e_steady, "naive steady"),
+                ratio(e_gen0, "naive gen0"),
+                "",
+            ],
+        ]
+    c = chunkings[0]
+    rows.append(
+        [
+            "env steps per evaluation: evolve, neat-python",
+            f"{steps[f'evolve {c} steady']:,}, {steps['neat steady']:,}",
+            f"{steps[f'evolve {c} gen0']:,}, {steps['neat gen0']:,}",
+            "",
+        ]
+    )
     print(table(["env steps/s", "steady state", "generation 0", "target"], rows))
 
 

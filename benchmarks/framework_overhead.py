@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from support.measure import evolve_config, machine, median, table
+from support.measure import evolve_config, load, machine, median, table
 
 from evolve import logs, rundir
 from evolve.evaluation import Evaluation, Setup
@@ -106,6 +106,7 @@ def main() -> None:
     if args.smoke:
         args.generations = 6
     rows = []
+    load_before = load()
     with tempfile.TemporaryDirectory(dir=".") as tmp:
         for pop_size in (150, 1000):
             times = overhead(pop_size, args.generations, Path(tmp))
@@ -126,7 +127,7 @@ def main() -> None:
         f"Framework overhead per generation (CartPole-v1 GA preset, stub evaluator, "
         f"{args.generations} generations, checkpoint every 5)"
     )
-    print(machine())
+    print(f"{machine()}; {load_before} before, {load()} after")
     header = ["population", "median ms", "mean ms", "max ms", "target (median)"]
     print(table(header, rows))
 

@@ -12,22 +12,24 @@ same 5 episode seeds:
   numpy `CartPoleVectorEnv` through `lockstep.open_lockstep`), arg-max of the 2 outputs as in
   `eval_genome`.
 
-The table gives median env steps/s, the ratio (target: >= 20x), and how many genomes got the same
-fitness both ways (the compiled networks agree with neat-python within a few ulps, so an episode
-may rarely part ways at a knife-edge action).
+Evolve is measured with the configured `evaluation.chunks_per_worker` and with each of `--chunks`
+(default: 1). The table gives median env steps/s and the ratio (target: >= 20x); the last line
+says how many genomes got the same fitness both ways (the compiled networks agree with
+neat-python within a few ulps, so an episode may rarely part ways at a knife-edge action).
 
     python benchmarks/neat_compiled.py            # 10 generations, 5 repeats
     python benchmarks/neat_compiled.py --smoke    # tiny, for CI
 """
 
 import argparse
+import contextlib
 import random
 import time
 
 import neat
 import numpy as np
 from support import neat_cartpole
-from support.measure import evolve_config, machine, median, rate, table
+from support.measure import evolve_config, load, machine, median, rate, table
 
 from evolve.evaluation import Evaluator, Setup
 from evolve.neat_network import compile_genome
@@ -41,6 +43,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="evolve config (--set)"
+    )
+    parser.add_argument(
+        "--chunks",
+        type=int,
+        nargs="*",
+        default=[1],
+        metavar="N",
+        help="chunks_per_worker values to measure besides the configured one",
     )
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
     args = parser.parse_args()
@@ -61,17 +71,23 @@ def main() -> None:
         vector_env=cfg.evaluation.vector_env,
         neat_outputs=int(neat_config.genome_config.num_outputs),
     )
-    chunks = cfg.evaluation.chunks_per_worker
+    chunkings = list(dict.fromkeys([cfg.evaluation.chunks_per_worker, *args.chunks]))
     neat_rates: list[float] = []
-    evolve_rates: list[float] = []
-    play_rates: list[float] = []
-    with (
-        neat.ParallelEvaluator(workers, neat_cartpole.eval_genome) as neat_evaluator,
-        Evaluator(setup, "process", workers, chunks) as evaluator,
-    ):
+    evolve_rates: dict[int, list[float]] = {c: [] for c in chunkings}
+    play_rates: dict[int, list[float]] = {c: [] for c in chunkings}
+    same: dict[int, int] = {}
+    load_before = load()
+    with contextlib.ExitStack() as stack:
+        neat_evaluator = stack.enter_context(
+            neat.ParallelEvaluator(workers, neat_cartpole.eval_genome)
+        )
+        evaluators = {
+            c: stack.enter_context(Evaluator(setup, "process", workers, c)) for c in chunkings
+        }
         population.run(neat_evaluator.evaluate, args.generations)
         genomes = list(population.population.items())
-        evaluator.evaluate([compile_genome(genomes[0][1], neat_config)], seeds[:1])  # start
+        for evaluator in evaluators.values():  # start the workers
+            evaluator.evaluate([compile_genome(genomes[0][1], neat_config)], seeds[:1])
         for _ in range(args.repeats):
             start = time.perf_counter()
             neat_evaluator.evaluate(genomes, neat_config)
@@ -79,16 +95,15 @@ def main() -> None:
             neat_fitness = np.array([g.fitness for _, g in genomes])
             neat_steps = round(len(seeds) * neat_fitness.sum())  # reward 1 per step
             neat_rates.append(neat_steps / elapsed)
-
-            start = time.perf_counter()
-            compiled = [compile_genome(g, neat_config) for _, g in genomes]
-            played = time.perf_counter()
-            result = evaluator.evaluate(compiled, seeds)
-            end = time.perf_counter()
-            evolve_rates.append(result.env_steps / (end - start))
-            play_rates.append(result.env_steps / (end - played))
-    same = int(np.sum(result.fitness == neat_fitness))
-    ratio = median(evolve_rates) / median(neat_rates)
+            for c, evaluator in evaluators.items():
+                start = time.perf_counter()
+                compiled = [compile_genome(g, neat_config) for _, g in genomes]
+                played = time.perf_counter()
+                result = evaluator.evaluate(compiled, seeds)
+                end = time.perf_counter()
+                evolve_rates[c].append(result.env_steps / (end - start))
+                play_rates[c].append(result.env_steps / (end - played))
+                same[c] = int(np.sum(result.fitness == neat_fitness))
     nodes = [len(g.nodes) for _, g in genomes]
     links = [sum(c.enabled for c in g.connections.values()) for _, g in genomes]
     print(
@@ -96,19 +111,24 @@ def main() -> None:
         f"generations (median {median(nodes):.0f} nodes, {median(links):.0f} enabled links), "
         f"{len(seeds)} episodes each, {workers} workers; env steps/s, median of {args.repeats}"
     )
-    print(machine())
-    rows = [
-        [f"neat-python ParallelEvaluator({workers})", rate(median(neat_rates)), f"{neat_steps:,}"],
-        ["evolve compiled, compile + play", rate(median(evolve_rates)), f"{result.env_steps:,}"],
-        ["evolve compiled, play only", rate(median(play_rates)), ""],
-        [
-            "evolve / neat-python (compile + play)",
-            f"{ratio:.1f}x",
-            f">= 20x {'met' if ratio >= 20 else 'MISSED'}",
-        ],
-        ["genomes with the same fitness both ways", f"{same} of {len(genomes)}", ""],
-    ]
-    print(table(["", "env steps/s", "steps / target"], rows))
+    print(f"{machine()}; {load_before} before, {load()} after")
+    rows = [[f"neat-python ParallelEvaluator({workers})", rate(median(neat_rates)), "", ""]]
+    for c in chunkings:
+        ratio = median(evolve_rates[c]) / median(neat_rates)
+        default = " (default)" if c == cfg.evaluation.chunks_per_worker else ""
+        rows.append(
+            [
+                f"evolve compiled, chunks_per_worker={c}{default}",
+                rate(median(evolve_rates[c])),
+                rate(median(play_rates[c])),
+                f"{ratio:.1f}x (>= 20x {'met' if ratio >= 20 else 'MISSED'})",
+            ]
+        )
+    print(table(["", "compile + play", "play only", "evolve / neat-python"], rows))
+    agree = ", ".join(f"{same[c]} of {len(genomes)}" for c in chunkings)
+    print(
+        f"env steps per evaluation: {neat_steps:,}; genomes with equal fitness both ways: {agree}"
+    )
 
 
 if __name__ == "__main__":

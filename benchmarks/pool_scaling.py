@@ -13,7 +13,7 @@ box2d: `pip install '.[box2d]'`; without it, its row says so.
 import argparse
 import time
 
-from support.measure import evolve_config, machine, median, rate, table
+from support.measure import evolve_config, load, machine, median, rate, table
 
 from evolve import seeding
 from evolve.algorithms import ALGORITHMS
@@ -47,6 +47,7 @@ def main() -> None:
         args.repeats = 1
         assignments = ["ga.pop_size=4", "evaluation.episodes=1", "env.max_episode_steps=30"]
     rows = []
+    load_before = load()
     for env_id, preset in ENVS.items():
         missing = box2d_missing() if env_id.startswith("LunarLander") else None
         if missing:
@@ -91,7 +92,7 @@ def main() -> None:
         f"Pool scaling, GA generation 0 (population x episodes as below), evolve's process pool, "
         f"env steps/s, median of {args.repeats}"
     )
-    print(machine())
+    print(f"{machine()}; {load_before} before, {load()} after")
     header = ["env", "steps/eval", "1 worker", "2 workers", "speed-up", "target"]
     print(table(header, rows))
 

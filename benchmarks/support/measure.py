@@ -50,6 +50,11 @@ def machine() -> str:
     )
 
 
+def load() -> str:
+    """The 1-minute load average (other work on this machine skews what is measured)."""
+    return f"load average {os.getloadavg()[0]:.2f}"
+
+
 def table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     """A plain-text table: the first column left-aligned, the others right-aligned."""
     widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]

@@ -35,7 +35,11 @@ def invalid_values(section, f):
         int: st.one_of(st.booleans(), st.text(max_size=5), st.floats().filter(lambda x: True)),
         float: st.one_of(st.booleans(), st.text(max_size=5), st.just(math.nan)),
         str: st.one_of(st.integers(), st.booleans(), st.floats(allow_nan=False)),
-    }.get(kind, st.one_of(st.integers(), st.text(max_size=5), st.just([0]), st.just(["x"])))
+    }.get(kind)
+    if wrong_type is None:  # a list: of integers (policy.hidden) or of strings (neat options)
+        item = typing.get_args(kind)[0]
+        wrong_item = st.just(["x"]) if item is int else st.just([0])
+        wrong_type = st.one_of(st.integers(), st.text(max_size=5), wrong_item)
     options = [wrong_type]
     if meta["low"] is not None:
         options.append(

@@ -5,8 +5,13 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 from evolve.algorithms import ALGORITHMS
+
+settings.register_profile("ci", derandomize=True)  # CI explores the same examples every run
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 TESTS = Path(__file__).parent
 sys.path.insert(0, str(TESTS))  # for fake_envs

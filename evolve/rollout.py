@@ -116,7 +116,10 @@ def play(actor: Actor, lockstep: Lockstep, seeds: Sequence[int], record: bool = 
     rows = np.arange(n_ind)  # population row of each grid row (the actor's rows)
     grid = obs.reshape(n_ind, n_ep, -1).copy()  # what each (row, episode) of the actor sees
     flat = grid.reshape(n_ind * n_ep, -1)  # a view of grid, one line per (row, episode)
-    where: np.ndarray | None = None  # line of `flat` of each live slot; None: line i is slot i
+    flat_lines = _lines(flat)  # the same memory, one opaque item per line
+    lines = np.arange(n_ind * n_ep)  # line of `flat` of each live slot
+    where: np.ndarray | None = None  # `lines`, or None while line i is slot i (nothing ended)
+    dropped = False  # slots ended since the last look for individuals with none left
     step = 0
 
     def fail(bad: np.ndarray, what: str) -> None:
@@ -128,28 +131,29 @@ def play(actor: Actor, lockstep: Lockstep, seeds: Sequence[int], record: bool = 
 
     def end(finished: np.ndarray) -> None:
         """Drop the finished slots; their returns and lengths are final."""
-        nonlocal slots, running, where
+        nonlocal slots, running, lines, where, dropped
         done_slots = slots[finished]
         returns.flat[done_slots] = running[finished]
         lengths.flat[done_slots] = step
         alive.flat[done_slots] = False
         unfinished = ~finished
         lockstep.keep(unfinished)
-        slots, running = slots[unfinished], running[unfinished]
-        lines = np.searchsorted(rows, slots // n_ep) * n_ep + slots % n_ep
-        where = None if slots.size == flat.shape[0] else lines
+        slots, running, lines = slots[unfinished], running[unfinished], lines[unfinished]
+        where, dropped = lines, True
 
     bad = ~np.isfinite(obs).all(axis=1)
     if bad.any():
         fail(bad, "NaN/inf in the observation")
         end(failed[slots // n_ep])
     while slots.size:
-        if where is not None:  # some episodes have ended: drop individuals with none left
+        if dropped:  # some episodes have ended: drop individuals with none left
+            dropped = False
             keep = alive[rows].any(axis=1)
             if not keep.all():
                 kept = np.flatnonzero(keep)
                 actor, grid, rows = actor.subset(kept), grid[kept], rows[kept]
                 flat = grid.reshape(len(rows) * n_ep, -1)
+                flat_lines = _lines(flat)
                 lines = np.searchsorted(rows, slots // n_ep) * n_ep + slots % n_ep
                 where = None if slots.size == flat.shape[0] else lines
         actions, finite = actor.act(grid, step)
@@ -181,7 +185,7 @@ def play(actor: Actor, lockstep: Lockstep, seeds: Sequence[int], record: bool = 
         if where is None:
             flat[...] = obs
         else:  # each line moved as one opaque item: a fraction of the cost of a 2-d scatter
-            _lines(flat)[where] = _lines(np.ascontiguousarray(obs, dtype=flat.dtype))
+            flat_lines[where] = _lines(np.ascontiguousarray(obs, dtype=flat.dtype))
         finished = done | failed[slots // n_ep] if failures else done
         if np.count_nonzero(finished):
             end(finished)

@@ -6,7 +6,7 @@ evaluated on evolve's process pool with 1 and with 2 workers (a loop of single e
 median env steps/s and the speed-up of 2 workers over 1 (target: >= 1.85x). LunarLander-v3 needs
 box2d: `pip install '.[box2d]'`; without it, its row says so.
 
-    python benchmarks/pool_scaling.py              # 60 x 3 episodes, 5 repeats (~2 min)
+    python benchmarks/pool_scaling.py              # 100 x 3 episodes, 5 repeats (~2 min)
     python benchmarks/pool_scaling.py --smoke      # tiny, for CI
 """
 
@@ -34,7 +34,7 @@ def box2d_missing() -> str | None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--pop-size", type=int, default=60)
+    parser.add_argument("--pop-size", type=int, default=100)
     parser.add_argument("--episodes", type=int, default=3)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument(
@@ -66,8 +66,8 @@ def main() -> None:
         evaluators = {w: Evaluator(setup, "process", w, chunks) for w in (1, 2)}
         rates: dict[int, list[float]] = {1: [], 2: []}
         try:
-            for evaluator in evaluators.values():
-                evaluator.evaluate(params[:1], seeds[:1])  # start the workers
+            for evaluator in evaluators.values():  # start the workers and make their envs
+                evaluator.evaluate(params, seeds)
             for _ in range(args.repeats):
                 for workers, evaluator in evaluators.items():
                     start = time.perf_counter()

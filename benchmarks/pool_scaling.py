@@ -3,14 +3,18 @@
 Each env's default GA population (random initial policies; `--pop-size` x `--episodes`) is
 evaluated on evolve's process pool with 1 and with 2 workers (a loop of single envs per worker,
 `evaluation.chunks_per_worker` chunks per worker), interleaved, `--repeats` times; the table gives
-median env steps/s and the speed-up of 2 workers over 1 (target: >= 1.85x). LunarLander-v3 needs
-box2d: `pip install '.[box2d]'`; without it, its row says so.
+median env steps/s, how busy the workers were (their CPU time over workers x wall time: below
+100% they waited, for a chunk or for a core that other work held) and the speed-up of 2 workers
+over 1 (target: >= 1.85x). LunarLander-v3 needs box2d: `pip install '.[box2d]'`; without it,
+its row says so.
 
     python benchmarks/pool_scaling.py              # 100 x 3 episodes, 5 repeats (~2 min)
     python benchmarks/pool_scaling.py --smoke      # tiny, for CI
 """
 
 import argparse
+import multiprocessing
+import os
 import time
 
 from support.measure import evolve_config, load, machine, median, rate, table
@@ -32,6 +36,19 @@ def box2d_missing() -> str | None:
     return None
 
 
+def cpu_seconds(pids: list[int]) -> float:
+    """CPU time (user + system) the processes have used so far, from /proc (0 elsewhere)."""
+    total = 0
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += int(fields[11]) + int(fields[12])
+    return total / os.sysconf("SC_CLK_TCK")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pop-size", type=int, default=100)
@@ -51,39 +68,50 @@ def main() -> None:
     for env_id, preset in ENVS.items():
         missing = box2d_missing() if env_id.startswith("LunarLander") else None
         if missing:
-            rows.append([env_id, "", "", "", "", missing])
+            rows.append([env_id, "", "", "", "", "", missing])
             continue
         try:
             cfg, info = evolve_config(preset, [f"env.id={env_id}", *assignments, *args.set])
         except UsageError as exc:
-            rows.append([env_id, "", "", "", "", f"skipped: {exc}"])
+            rows.append([env_id, "", "", "", "", "", f"skipped: {exc}"])
             continue
         setup = Setup.from_config(cfg, info)
         algo = ALGORITHMS["ga"](cfg.algorithm, setup.layout(), seeding.algorithm_generator(0))
         params = algo.ask()
         seeds = seeding.training_episode_seeds(0, 0, cfg.evaluation.episodes)
         chunks = cfg.evaluation.chunks_per_worker
-        evaluators = {w: Evaluator(setup, "process", w, chunks) for w in (1, 2)}
+        evaluators, pids = {}, {}
+        for w in (1, 2):
+            before = {p.pid for p in multiprocessing.active_children()}
+            evaluators[w] = Evaluator(setup, "process", w, chunks)
+            pids[w] = [p.pid for p in multiprocessing.active_children() if p.pid not in before]
         rates: dict[int, list[float]] = {1: [], 2: []}
+        walls, cpus = {1: 0.0, 2: 0.0}, {1: 0.0, 2: 0.0}
         try:
             for evaluator in evaluators.values():  # start the workers and make their envs
                 evaluator.evaluate(params, seeds)
             for _ in range(args.repeats):
                 for workers, evaluator in evaluators.items():
+                    cpu = cpu_seconds(pids[workers])
                     start = time.perf_counter()
                     steps = evaluator.evaluate(params, seeds).env_steps
-                    rates[workers].append(steps / (time.perf_counter() - start))
+                    wall = time.perf_counter() - start
+                    rates[workers].append(steps / wall)
+                    walls[workers] += wall
+                    cpus[workers] += cpu_seconds(pids[workers]) - cpu
         finally:
             for evaluator in evaluators.values():
                 evaluator.close()
         one, two = median(rates[1]), median(rates[2])
         speedup = two / one
+        busy = [cpus[w] / (w * walls[w]) for w in (1, 2)]
         rows.append(
             [
                 env_id,
                 f"{steps:,}",
                 rate(one),
                 rate(two),
+                f"{busy[0]:.0%}, {busy[1]:.0%}",
                 f"{speedup:.2f}x",
                 f">= 1.85x {'met' if speedup >= 1.85 else 'MISSED'}",
             ]
@@ -93,7 +121,7 @@ def main() -> None:
         f"env steps/s, median of {args.repeats}"
     )
     print(f"{machine()}; {load_before} before, {load()} after")
-    header = ["env", "steps/eval", "1 worker", "2 workers", "speed-up", "target"]
+    header = ["env", "steps/eval", "1 worker", "2 workers", "workers busy", "speed-up", "target"]
     print(table(header, rows))
 
 

@@ -168,6 +168,7 @@ _worker: Worker | None = None
 
 def _init_worker(setup: Setup) -> None:
     global _worker
+    envs.import_env_module(setup.info.id)  # a Ray worker is not forked from the main process
     _worker = Worker(setup)
 
 
@@ -262,9 +263,11 @@ class Evaluator:
                 raise UsageError(
                     f"--backend ray needs Ray: pip install 'evolve[ray]' ({exc})"
                 ) from exc
-            self._pool = RayPool(
+            ray_pool = RayPool(
                 workers, _init_worker, (setup,), retries=retries, address=ray_address
             )
+            self.chunks = ray_pool.workers * chunks_per_worker  # on a cluster: one actor per CPU
+            self._pool = ray_pool
         else:
             self._local = Worker(setup)
 

@@ -144,7 +144,10 @@ def main() -> None:
     workers, episodes = args.workers, args.episodes
     n_envs = args.pop_size * episodes
 
-    cfg, info = evolve_config("cartpole", [f"ga.pop_size={args.pop_size}", *args.set])
+    cfg, info = evolve_config(
+        "cartpole",
+        [f"ga.pop_size={args.pop_size}", f"evaluation.episodes={episodes}", *args.set],
+    )
     setup = Setup.from_config(cfg, info)
     layout = setup.layout()
     max_steps = setup.max_episode_steps

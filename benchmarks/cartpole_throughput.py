@@ -17,7 +17,7 @@ All on this machine, in this one invocation, population 150 x 5 episodes on 2 wo
 Only evaluation is timed (the algorithms' own work between generations is not). Every measurement
 is repeated `--repeats` times, interleaved (other work shares the machine), and the median kept.
 
-    python benchmarks/cartpole_throughput.py            # 20 generations, 5 repeats (~3 min)
+    python benchmarks/cartpole_throughput.py            # 20 generations, 5 repeats (~1 min)
     python benchmarks/cartpole_throughput.py --smoke    # tiny, for CI
     python benchmarks/cartpole_throughput.py --chunks 1 2   # chunkings besides the default
 """

@@ -77,7 +77,7 @@ class EvaluationSection:
     )
     workers: int = setting(0, low=0, doc="worker processes (0: one per core)")
     chunks_per_worker: int = setting(
-        4, low=1, doc="chunks per worker and generation (load balance)"
+        0, low=0, doc="chunks per worker and generation (0: 1 on a vector env, else 4)"
     )
     vector_env: bool = setting(True, doc="use gymnasium's numpy vector env where the env has one")
     chunk_timeout: float = setting(
@@ -352,6 +352,11 @@ def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, Env
         config = config.replace("env", max_episode_steps=info.max_episode_steps or 1000)
     if config.evaluation.workers == 0:
         config = config.replace("evaluation", workers=os.cpu_count() or 1)
+    if config.evaluation.chunks_per_worker == 0:
+        # A lockstep step costs a fixed ~50 us of numpy calls whatever its size, so on a vector env
+        # one big chunk per worker is fastest; a loop of sub-envs balances uneven episodes better.
+        vectorized = config.evaluation.vector_env and info.has_cartpole_vector
+        config = config.replace("evaluation", chunks_per_worker=1 if vectorized else 4)
     neat_file = getattr(config.algorithms.get("neat"), "config_file", "")
     if neat_file and config.run.algorithm != "neat":
         origin = origins.origins.get(("neat", "config_file"), "config") if origins else "config"

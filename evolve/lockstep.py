@@ -99,14 +99,16 @@ class SubEnvLoop:
             env.close()
 
 
-class _SlotActions(gym.spaces.MultiDiscrete):
-    """`batch_space(Discrete(n), slots)` with a cheaper `contains`, which every step asserts.
+class _SlotActions(gym.spaces.Space[np.ndarray]):
+    """The live slots' action space, as far as `CartPoleVectorEnv.step`'s assertion goes.
 
-    Two reductions instead of `MultiDiscrete`'s five numpy calls; it accepts exactly the same arrays.
+    `contains` accepts exactly the arrays `batch_space(Discrete(n, start), slots)` (a
+    `MultiDiscrete`) accepts, in two reductions instead of five numpy calls, and the space costs
+    nothing to build, which matters since every finished slot changes the batch size.
     """
 
     def __init__(self, slots: int, n: int, start: int) -> None:
-        super().__init__(np.full(slots, n), start=np.full(slots, start))
+        super().__init__((slots,), np.int64)
         self._low, self._high = start, start + n - 1
 
     def contains(self, x: Any) -> bool:
@@ -116,7 +118,7 @@ class _SlotActions(gym.spaces.MultiDiscrete):
         return bool(
             isinstance(x, np.ndarray)
             and x.shape == self.shape
-            and np.can_cast(x.dtype, self.dtype)
+            and np.can_cast(x.dtype, np.int64)
             and (x.size == 0 or (self._low <= x.min() and x.max() <= self._high))
         )
 
@@ -162,7 +164,6 @@ class CartPoleLockstep:
         single = unwrapped.single_action_space
         self._n_actions, self._first_action = int(single.n), int(single.start)
         self._vec: Any = unwrapped
-        self._spaces: dict[int, _SlotActions] = {}  # by slot count: built once per process
 
     def _start_state(self, seed: int) -> np.ndarray:
         """The state a single CartPole env is in after `reset(seed=seed)`."""
@@ -176,10 +177,7 @@ class CartPoleLockstep:
         vec.num_envs = state.shape[1]
         n = vec.num_envs
         vec.prev_done = np.zeros(n, dtype=np.bool_)
-        space = self._spaces.get(n)
-        if space is None:  # batch_space would deep-copy its generator every time
-            space = self._spaces[n] = _SlotActions(n, self._n_actions, self._first_action)
-        vec.action_space = space
+        vec.action_space = _SlotActions(n, self._n_actions, self._first_action)
 
     def reset(self, seeds: Sequence[int]) -> np.ndarray:
         """Set each slot to the start state of its seed."""

@@ -5,7 +5,7 @@ All on this machine, in this one invocation, population 150 x 5 episodes on 2 wo
 - evolve: the built-in `cartpole` preset's GA on evolve's process pool. Generation 0 is the random
   initial population (most episodes short); the steady state is the population after
   `--generations` generations of learning (most episodes at the 500-step limit). Measured with
-  the configured `evaluation.chunks_per_worker` and with each of `--chunks` (default: 1).
+  the configured `evaluation.chunks_per_worker` and with each of `--chunks` (default: 1 and 4).
 - neat-python: a typical run (`benchmarks/support/neat_cartpole.py`): `neat.Population`,
   `ParallelEvaluator(2, eval_genome)`, `FeedForwardNetwork.create` + `activate` on 5 gymnasium
   episodes per genome; its generation 0 and its population after `--generations` generations.
@@ -133,9 +133,9 @@ def main() -> None:
         "--chunks",
         type=int,
         nargs="*",
-        default=[1],
+        default=[1, 4],
         metavar="N",
-        help="chunks_per_worker values to measure besides the configured one",
+        help="chunks_per_worker values to measure besides the configured one (default: 1 4)",
     )
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
     args = parser.parse_args()

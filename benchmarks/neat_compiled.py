@@ -13,8 +13,8 @@ same 5 episode seeds:
   `eval_genome`.
 
 Evolve is measured with the configured `evaluation.chunks_per_worker` and with each of `--chunks`
-(default: 1). The table gives median env steps/s and the ratio (target: >= 20x); the last line
-says how many genomes got the same fitness both ways (the compiled networks agree with
+(default: 1 and 4). The table gives median env steps/s and the ratio (target: >= 20x); the
+last line says how many genomes got the same fitness both ways (the compiled networks agree with
 neat-python within a few ulps, so an episode may rarely part ways at a knife-edge action).
 
     python benchmarks/neat_compiled.py            # 10 generations, 5 repeats
@@ -48,9 +48,9 @@ def main() -> None:
         "--chunks",
         type=int,
         nargs="*",
-        default=[1],
+        default=[1, 4],
         metavar="N",
-        help="chunks_per_worker values to measure besides the configured one",
+        help="chunks_per_worker values to measure besides the configured one (default: 1 4)",
     )
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
     args = parser.parse_args()

@@ -497,7 +497,10 @@ def test_a_worker_node_killed_mid_run_costs_a_retry_and_the_history_is_identical
         assert len(raylet) == 1, "the node's raylet"
         killed = descendants(raylet[0]) | set(raylet)  # the raylet and its workers (the actor)
         for pid in killed:
-            os.kill(pid, signal.SIGKILL)
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:  # gone with the raylet already
+                pass
         killed_at = time.monotonic()
         stdout, stderr = proc.communicate(timeout=180)
         assert proc.returncode == 0, stderr

@@ -489,11 +489,7 @@ def test_a_worker_node_killed_mid_run_costs_a_retry_and_the_history_is_identical
             assert proc.poll() is None, proc.communicate()[1]
             assert time.monotonic() < deadline, "no generation within 120 s"
             time.sleep(0.05)
-        raylet = [
-            pid
-            for pid in descendants(node.pid)
-            if b"raylet/raylet" in Path(f"/proc/{pid}/cmdline").read_bytes()
-        ]
+        raylet = sorted(descendants(node.pid) & processes_mentioning("raylet/raylet"))
         assert len(raylet) == 1, "the node's raylet"
         killed = descendants(raylet[0]) | set(raylet)  # the raylet and its workers (the actor)
         for pid in killed:

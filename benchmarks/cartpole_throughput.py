@@ -35,7 +35,7 @@ import gymnasium as gym
 import neat
 import numpy as np
 from support import neat_cartpole
-from support.measure import evolve_config, load, machine, median, rate, table
+from support.measure import add_evolve_arguments, evolve_config, load, machine, median, rate, table
 
 from evolve import seeding
 from evolve.algorithms import ALGORITHMS
@@ -126,17 +126,7 @@ def main() -> None:
     parser.add_argument("--generations", type=int, default=20, help="of learning, to steady state")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--bare-steps", type=int, default=2000, help="steps per bare-env timing")
-    parser.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="evolve config (--set)"
-    )
-    parser.add_argument(
-        "--chunks",
-        type=int,
-        nargs="*",
-        default=[1, 4],
-        metavar="N",
-        help="chunks_per_worker values to measure besides the configured one (default: 1 4)",
-    )
+    add_evolve_arguments(parser)
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
     args = parser.parse_args()
     if args.smoke:

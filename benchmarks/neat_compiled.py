@@ -29,7 +29,7 @@ import time
 import neat
 import numpy as np
 from support import neat_cartpole
-from support.measure import evolve_config, load, machine, median, rate, table
+from support.measure import add_evolve_arguments, evolve_config, load, machine, median, rate, table
 
 from evolve.evaluation import Evaluator, Setup
 from evolve.neat_network import compile_genome
@@ -41,17 +41,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--generations", type=int, default=10, help="of neat-python learning")
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="evolve config (--set)"
-    )
-    parser.add_argument(
-        "--chunks",
-        type=int,
-        nargs="*",
-        default=[1, 4],
-        metavar="N",
-        help="chunks_per_worker values to measure besides the configured one (default: 1 4)",
-    )
+    add_evolve_arguments(parser)
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
     args = parser.parse_args()
     if args.smoke:

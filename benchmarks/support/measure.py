@@ -1,5 +1,6 @@
 """Small helpers shared by the benchmarks: evolve configs, medians, the machine line, tables."""
 
+import argparse
 import os
 import platform
 import statistics
@@ -10,6 +11,21 @@ import numpy as np
 from evolve import config
 from evolve.config import Config
 from evolve.envs import EnvInfo
+
+
+def add_evolve_arguments(parser: argparse.ArgumentParser) -> None:
+    """The evolve-side options the peer benchmarks share: config overrides and chunkings to time."""
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="evolve config (--set)"
+    )
+    parser.add_argument(
+        "--chunks",
+        type=int,
+        nargs="*",
+        default=[1, 4],
+        metavar="N",
+        help="chunks_per_worker values to measure besides the configured one (default: 1 4)",
+    )
 
 
 def evolve_config(preset: str | None, assignments: Sequence[str]) -> tuple[Config, EnvInfo]:

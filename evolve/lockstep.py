@@ -27,7 +27,13 @@ Step = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
 class Lockstep(Protocol):
-    """A batch of episodes advanced together."""
+    """A batch of episodes advanced together.
+
+    `bounded` is True when observations and rewards are finite by construction, so a rollout
+    need not check them at every step.
+    """
+
+    bounded: bool
 
     def reset(self, seeds: Sequence[int]) -> np.ndarray:
         """Start one episode per seed; returns observations `(n, obs_dim)` float32."""
@@ -48,6 +54,8 @@ def _fault(env_id: str, exc: Exception) -> EnvFault:
 
 class SubEnvLoop:
     """Single envs stepped one after another; envs are built once and reused across chunks."""
+
+    bounded = False  # any env: a rollout checks what it returns
 
     def __init__(self, make_env: Callable[[], gym.Env[Any, Any]], env_id: str, discrete: bool):
         self._make_env = make_env
@@ -113,13 +121,17 @@ class _SlotActions(gym.spaces.Space[np.ndarray]):
 
     def contains(self, x: Any) -> bool:
         """Whether `x` is an integer array of the batch's shape with every entry a valid action."""
-        if isinstance(x, Sequence):
+        if not isinstance(x, np.ndarray):
+            if not isinstance(x, Sequence):
+                return False
             x = np.array(x)
         return bool(
-            isinstance(x, np.ndarray)
-            and x.shape == self.shape
+            x.shape == self.shape
             and np.can_cast(x.dtype, np.int64)
-            and (x.size == 0 or (self._low <= x.min() and x.max() <= self._high))
+            and (
+                x.size == 0
+                or (self._low <= np.minimum.reduce(x) and np.maximum.reduce(x) <= self._high)
+            )
         )
 
 
@@ -146,7 +158,13 @@ class _NoEmptyDraws:
 
 
 class CartPoleLockstep:
-    """gymnasium's `CartPoleVectorEnv`, seeded per slot, with finished slots compacted away."""
+    """gymnasium's `CartPoleVectorEnv`, seeded per slot, with finished slots compacted away.
+
+    Bounded: the dynamics' constants are fixed and every episode ends within a few steps of the
+    state leaving its box, so no observation or reward can be NaN or inf.
+    """
+
+    bounded = True
 
     def __init__(self, info: EnvInfo, max_episode_steps: int):
         self._env_id = info.id
@@ -199,7 +217,7 @@ class CartPoleLockstep:
 
     def keep(self, mask: np.ndarray) -> None:
         """Remove finished slots from the vector state."""
-        self._resize(self._vec.state[:, mask], self._vec.steps[mask])
+        self._resize(self._vec.state.compress(mask, axis=1), self._vec.steps[mask])
 
     def close(self) -> None:
         """Close both envs."""

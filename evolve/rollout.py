@@ -59,9 +59,9 @@ class Episodes:
     trajectories: list[Trajectory] = field(default_factory=list)
 
 
-def _lines(a: np.ndarray) -> np.ndarray:
-    """A C-contiguous `(n, d)` array as `(n,)` opaque items of `d` elements (a view)."""
-    return a.view(np.dtype((np.void, a.shape[1] * a.itemsize))).reshape(-1)
+def _line_type(a: np.ndarray) -> np.dtype:
+    """One line of a `(n, d)` array as a single opaque item."""
+    return np.dtype((np.void, a.shape[1] * a.itemsize))
 
 
 class _Recorder:
@@ -116,7 +116,8 @@ def play(actor: Actor, lockstep: Lockstep, seeds: Sequence[int], record: bool = 
     rows = np.arange(n_ind)  # population row of each grid row (the actor's rows)
     grid = obs.reshape(n_ind, n_ep, -1).copy()  # what each (row, episode) of the actor sees
     flat = grid.reshape(n_ind * n_ep, -1)  # a view of grid, one line per (row, episode)
-    flat_lines = _lines(flat)  # the same memory, one opaque item per line
+    line = _line_type(flat)
+    flat_lines = flat.view(line)  # the same memory, `(n, 1)` opaque items: one per line
     lines = np.arange(n_ind * n_ep)  # line of `flat` of each live slot
     where: np.ndarray | None = None  # `lines`, or None while line i is slot i (nothing ended)
     dropped = False  # slots ended since the last look for individuals with none left
@@ -153,7 +154,7 @@ def play(actor: Actor, lockstep: Lockstep, seeds: Sequence[int], record: bool = 
                 kept = np.flatnonzero(keep)
                 actor, grid, rows = actor.subset(kept), grid[kept], rows[kept]
                 flat = grid.reshape(len(rows) * n_ep, -1)
-                flat_lines = _lines(flat)
+                flat_lines = flat.view(line)
                 lines = np.searchsorted(rows, slots // n_ep) * n_ep + slots % n_ep
                 where = None if slots.size == flat.shape[0] else lines
         actions, finite = actor.act(grid, step)
@@ -176,16 +177,17 @@ def play(actor: Actor, lockstep: Lockstep, seeds: Sequence[int], record: bool = 
         step += 1
         running += rewards
         failures = False
-        if np.count_nonzero(np.isfinite(obs)) < obs.size:
-            fail(~np.isfinite(obs).all(axis=1), "NaN/inf in the observation")
-            failures = True
-        if np.count_nonzero(np.isfinite(rewards)) < rewards.size:
-            fail(~np.isfinite(rewards), "NaN/inf in the reward")
-            failures = True
+        if not lockstep.bounded:
+            if np.count_nonzero(np.isfinite(obs)) < obs.size:
+                fail(~np.isfinite(obs).all(axis=1), "NaN/inf in the observation")
+                failures = True
+            if np.count_nonzero(np.isfinite(rewards)) < rewards.size:
+                fail(~np.isfinite(rewards), "NaN/inf in the reward")
+                failures = True
         if where is None:
             flat[...] = obs
         else:  # each line moved as one opaque item: a fraction of the cost of a 2-d scatter
-            flat_lines[where] = _lines(np.ascontiguousarray(obs, dtype=flat.dtype))
+            flat_lines[where] = np.ascontiguousarray(obs, dtype=flat.dtype).view(line)
         finished = done | failed[slots // n_ep] if failures else done
         if np.count_nonzero(finished):
             end(finished)

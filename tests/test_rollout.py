@@ -101,6 +101,31 @@ def test_finished_episodes_stop_costing_env_work():
     assert stepped == sorted(stepped, reverse=True)
 
 
+@pytest.mark.parametrize("kwargs", [{}, {"sutton_barto_reward": True}])
+def test_cartpole_lockstep_is_bounded_as_it_claims(kwargs):
+    # `bounded` lets a rollout skip its NaN/inf checks: the most extreme action sequences (always
+    # one side, alternating, random) stay far inside float32 until every episode has ended.
+    info = envs.describe("CartPole-v1", kwargs)
+    lockstep = CartPoleLockstep(info, 500)
+    assert lockstep.bounded and not SubEnvLoop.bounded
+    rng = np.random.default_rng(0)
+    n = 400
+    obs = lockstep.reset(list(range(n)))
+    policies = np.arange(n) % 4  # 0: always left, 1: always right, 2: alternate, 3: random
+    step = 0
+    while len(obs):
+        actions = np.select(
+            [policies == 0, policies == 1, policies == 2],
+            [0, 1, step % 2],
+            rng.integers(0, 2, size=len(policies)),
+        )
+        obs, rewards, done = lockstep.step(actions.astype(np.int64))
+        assert np.isfinite(rewards).all() and np.abs(obs).max() < 100
+        lockstep.keep(~done)
+        policies, obs, step = policies[~done], obs[~done], step + 1
+    assert 0 < step <= 500
+
+
 def test_every_individual_meets_the_same_episodes():
     setup = setup_for("CartPole-v1")
     params = np.repeat(population(setup, 1), 4, axis=0)

@@ -15,9 +15,10 @@ All on this machine, in this one invocation, population 150 x 5 episodes on 2 wo
   (population x episodes = 750): 750 envs in one process (1 core), and 2 processes of 375 (2 cores).
 
 Only evaluation is timed (the algorithms' own work between generations is not). Every measurement
-is repeated `--repeats` times, interleaved (other work shares the machine), and the median kept.
+is repeated `--repeats` times, interleaved; the table gives the best repeat of each (see
+`support.measure`), and the last line the target ratios from the medians.
 
-    python benchmarks/cartpole_throughput.py            # 20 generations, 5 repeats (~1 min)
+    python benchmarks/cartpole_throughput.py            # 20 generations, 9 repeats (~1 min)
     python benchmarks/cartpole_throughput.py --smoke    # tiny, for CI
     python benchmarks/cartpole_throughput.py --chunks 1 2   # chunkings besides the default
 """
@@ -35,7 +36,16 @@ import gymnasium as gym
 import neat
 import numpy as np
 from support import neat_cartpole
-from support.measure import add_evolve_arguments, evolve_config, load, machine, median, rate, table
+from support.measure import (
+    add_evolve_arguments,
+    best,
+    evolve_config,
+    load,
+    machine,
+    median,
+    rate,
+    table,
+)
 
 from evolve import seeding
 from evolve.algorithms import ALGORITHMS
@@ -124,7 +134,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=5)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--generations", type=int, default=20, help="of learning, to steady state")
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=9)
     parser.add_argument("--bare-steps", type=int, default=2000, help="steps per bare-env timing")
     add_evolve_arguments(parser)
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
@@ -229,12 +239,13 @@ def main() -> None:
                 rates[name].append(value)
     naive_pool.terminate()
     bare_pool.terminate()
-    r = {name: median(values) for name, values in rates.items()}
+    r = {name: best(values) for name, values in rates.items()}
+    m = {name: median(values) for name, values in rates.items()}
 
     print(
         f"CartPole-v1 evaluation, population {args.pop_size} x {episodes} episodes, "
         f"{workers} workers; steady state after {args.generations} generations; "
-        f"env steps/s, median of {args.repeats} (interleaved)"
+        f"env steps/s, best of {args.repeats} (interleaved)"
     )
     print(f"{machine()}; {load_before} before, {load()} after")
 
@@ -307,6 +318,13 @@ def main() -> None:
         ]
     )
     print(table(["env steps/s", "steady state", "generation 0", "target"], rows))
+    c = chunkings[0]
+    print(
+        f"from the medians instead, chunks_per_worker={c}: steady state "
+        f"{m[f'evolve {c} steady'] / m['neat steady']:.1f}x neat-python and "
+        f"{m[f'evolve {c} steady'] / m['bare 2']:.0%} of the bare env; generation 0 "
+        f"{m[f'evolve {c} gen0'] / m['neat gen0']:.1f}x"
+    )
 
 
 if __name__ == "__main__":

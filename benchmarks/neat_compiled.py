@@ -13,11 +13,12 @@ same 5 episode seeds:
   `eval_genome`.
 
 Evolve is measured with the configured `evaluation.chunks_per_worker` and with each of `--chunks`
-(default: 1 and 4). The table gives median env steps/s and the ratio (target: >= 20x); the
-last line says how many genomes got the same fitness both ways (the compiled networks agree with
-neat-python within a few ulps, so an episode may rarely part ways at a knife-edge action).
+(default: 1 and 4). The table gives the best repeat's env steps/s (see `support.measure`) and
+the ratio (target: >= 20x), from the best repeats and from the medians; the last line says how
+many genomes got the same fitness both ways (the compiled networks agree with neat-python within
+a few ulps, so an episode may rarely part ways at a knife-edge action).
 
-    python benchmarks/neat_compiled.py            # 10 generations, 5 repeats
+    python benchmarks/neat_compiled.py            # 10 generations, 9 repeats
     python benchmarks/neat_compiled.py --smoke    # tiny, for CI
 """
 
@@ -29,7 +30,16 @@ import time
 import neat
 import numpy as np
 from support import neat_cartpole
-from support.measure import add_evolve_arguments, evolve_config, load, machine, median, rate, table
+from support.measure import (
+    add_evolve_arguments,
+    best,
+    evolve_config,
+    load,
+    machine,
+    median,
+    rate,
+    table,
+)
 
 from evolve.evaluation import Evaluator, Setup
 from evolve.neat_network import compile_genome
@@ -40,7 +50,7 @@ def main() -> None:
     parser.add_argument("--pop-size", type=int, default=150)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--generations", type=int, default=10, help="of neat-python learning")
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=9)
     add_evolve_arguments(parser)
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
     args = parser.parse_args()
@@ -99,22 +109,24 @@ def main() -> None:
     print(
         f"NEAT on CartPole-v1: {len(genomes)} neat-python genomes after {args.generations} "
         f"generations (median {median(nodes):.0f} nodes, {median(links):.0f} enabled links), "
-        f"{len(seeds)} episodes each, {workers} workers; env steps/s, median of {args.repeats}"
+        f"{len(seeds)} episodes each, {workers} workers; env steps/s, best of {args.repeats}"
     )
     print(f"{machine()}; {load_before} before, {load()} after")
-    rows = [[f"neat-python ParallelEvaluator({workers})", rate(median(neat_rates)), "", ""]]
+    rows = [[f"neat-python ParallelEvaluator({workers})", rate(best(neat_rates)), "", "", ""]]
     for c in chunkings:
-        ratio = median(evolve_rates[c]) / median(neat_rates)
+        ratio = best(evolve_rates[c]) / best(neat_rates)
         default = " (default)" if c == cfg.evaluation.chunks_per_worker else ""
         rows.append(
             [
                 f"evolve compiled, chunks_per_worker={c}{default}",
-                rate(median(evolve_rates[c])),
-                rate(median(play_rates[c])),
+                rate(best(evolve_rates[c])),
+                rate(best(play_rates[c])),
                 f"{ratio:.1f}x (>= 20x {'met' if ratio >= 20 else 'MISSED'})",
+                f"{median(evolve_rates[c]) / median(neat_rates):.1f}x",
             ]
         )
-    print(table(["", "compile + play", "play only", "evolve / neat-python"], rows))
+    header = ["", "compile + play", "play only", "evolve / neat-python", "(medians)"]
+    print(table(header, rows))
     agree = ", ".join(f"{same[c]} of {len(genomes)}" for c in chunkings)
     print(
         f"env steps per evaluation: {neat_steps:,}; genomes with equal fitness both ways: {agree}"

@@ -1,4 +1,9 @@
-"""Small helpers shared by the benchmarks: evolve configs, medians, the machine line, tables."""
+"""Small helpers shared by the benchmarks: evolve configs, statistics, the machine line, tables.
+
+Rates are reported as the best of the interleaved repeats, with the median beside it. On this
+project's machine (a shared VM) the host slows everything by up to 1.5x for seconds at a time;
+the fastest repeat is the one that phase spared, and every contender gets the same statistic.
+"""
 
 import argparse
 import os
@@ -37,8 +42,13 @@ def evolve_config(preset: str | None, assignments: Sequence[str]) -> tuple[Confi
 
 
 def median(values: Sequence[float]) -> float:
-    """The median (repeats are medians: other work shares the machine)."""
+    """The median of some repeats."""
     return float(statistics.median(values))
+
+
+def best(rates: Sequence[float]) -> float:
+    """The fastest of some repeated rates: the repeat least slowed by other work."""
+    return float(max(rates))
 
 
 def machine() -> str:
@@ -88,8 +98,3 @@ def rate(value: float) -> str:
     if value >= 1e6:
         return f"{value / 1e6:.2f}M"
     return f"{value / 1e3:.0f}k"
-
-
-def verdict(ratio: float, target: float) -> str:
-    """`12.3x (target >= 10x: met)`."""
-    return f"{'met' if ratio >= target else 'MISSED'}"

@@ -6,7 +6,9 @@ evaluated on evolve's process pool with 1 and with 2 workers (a loop of single e
 the best repeat's env steps/s (see `support.measure`), how busy the workers were (their CPU time
 over workers x wall time: below 100% they waited, for a chunk or for a core that other work held)
 and the speed-up of 2 workers over 1 (target: >= 1.85x), from the best repeats and from the
-medians. LunarLander-v3 needs box2d: `pip install '.[box2d]'`; without it,
+medians. Beside it, the machine's own scaling, measured in the same repeats: a pure-Python loop
+in 1 process, then in 2 at once (on a shared VM two busy vCPUs may deliver far less than two
+cores; no pool can scale better than that). LunarLander-v3 needs box2d: `pip install '.[box2d]'`; without it,
 its row says so.
 
     python benchmarks/pool_scaling.py              # 100 x 3 episodes, 5 repeats (~2 min)
@@ -15,6 +17,7 @@ its row says so.
 
 import argparse
 import multiprocessing
+import multiprocessing.pool
 import os
 import time
 
@@ -50,11 +53,30 @@ def cpu_seconds(pids: list[int]) -> float:
     return total / os.sysconf("SC_CLK_TCK")
 
 
+def _spin(n: int) -> float:
+    """Seconds a pure-Python loop of n additions takes: the machine's own unit of CPU work."""
+    start = time.perf_counter()
+    total = 0
+    for i in range(n):
+        total += i
+    return time.perf_counter() - start
+
+
+def reference_rate(pool: multiprocessing.pool.Pool, processes: int, n: int) -> float:
+    """Loop iterations per second with `processes` of the pool's processes each spinning `n`."""
+    start = time.perf_counter()
+    pool.map(_spin, [n] * processes, chunksize=1)
+    return processes * n / (time.perf_counter() - start)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pop-size", type=int, default=100)
     parser.add_argument("--episodes", type=int, default=3)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument(
+        "--spin", type=int, default=4_000_000, help="loop iterations of the machine's reference"
+    )
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="evolve config (--set)"
     )
@@ -62,19 +84,20 @@ def main() -> None:
     args = parser.parse_args()
     assignments = [f"ga.pop_size={args.pop_size}", f"evaluation.episodes={args.episodes}"]
     if args.smoke:
-        args.repeats = 1
+        args.repeats, args.spin = 1, 1000
         assignments = ["ga.pop_size=4", "evaluation.episodes=1", "env.max_episode_steps=30"]
     rows = []
     load_before = load()
+    reference = multiprocessing.get_context("fork").Pool(2)
     for env_id, preset in ENVS.items():
         missing = box2d_missing() if env_id.startswith("LunarLander") else None
         if missing:
-            rows.append([env_id, "", "", "", "", "", "", missing])
+            rows.append([env_id, "", "", "", "", "", "", "", missing])
             continue
         try:
             cfg, info = evolve_config(preset, [f"env.id={env_id}", *assignments, *args.set])
         except UsageError as exc:
-            rows.append([env_id, "", "", "", "", "", "", f"skipped: {exc}"])
+            rows.append([env_id, "", "", "", "", "", "", "", f"skipped: {exc}"])
             continue
         setup = Setup.from_config(cfg, info)
         algo = ALGORITHMS["ga"](cfg.algorithm, setup.layout(), seeding.algorithm_generator(0))
@@ -87,6 +110,7 @@ def main() -> None:
             evaluators[w] = Evaluator(setup, "process", w, chunks)
             pids[w] = [p.pid for p in multiprocessing.active_children() if p.pid not in before]
         rates: dict[int, list[float]] = {1: [], 2: []}
+        spins: dict[int, list[float]] = {1: [], 2: []}
         walls, cpus = {1: 0.0, 2: 0.0}, {1: 0.0, 2: 0.0}
         try:
             for evaluator in evaluators.values():  # start the workers and make their envs
@@ -100,11 +124,13 @@ def main() -> None:
                     rates[workers].append(steps / wall)
                     walls[workers] += wall
                     cpus[workers] += cpu_seconds(pids[workers]) - cpu
+                    spins[workers].append(reference_rate(reference, workers, args.spin))
         finally:
             for evaluator in evaluators.values():
                 evaluator.close()
         one, two = best(rates[1]), best(rates[2])
         speedup = two / one
+        machine_speedup = best(spins[2]) / best(spins[1])
         busy = [cpus[w] / (w * walls[w]) for w in (1, 2)]
         rows.append(
             [
@@ -115,16 +141,18 @@ def main() -> None:
                 f"{busy[0]:.0%}, {busy[1]:.0%}",
                 f"{speedup:.2f}x",
                 f"{median(rates[2]) / median(rates[1]):.2f}x",
+                f"{machine_speedup:.2f}x, {median(spins[2]) / median(spins[1]):.2f}x",
                 f">= 1.85x {'met' if speedup >= 1.85 else 'MISSED'}",
             ]
         )
+    reference.terminate()
     print(
         f"Pool scaling, GA generation 0 (population x episodes as below), evolve's process pool, "
         f"env steps/s, best of {args.repeats} (speed-up from the medians beside it)"
     )
     print(f"{machine()}; {load_before} before, {load()} after")
     header = ["env", "steps/eval", "1 worker", "2 workers", "workers busy", "speed-up"]
-    header += ["(medians)", "target"]
+    header += ["(medians)", "machine's own (best, medians)", "target"]
     print(table(header, rows))
 
 

@@ -179,14 +179,25 @@ def _play_chunk(
     return _worker.play(params, first, seeds, sample_key, record)
 
 
-def chunk_bounds(n: int, chunks: int) -> list[tuple[int, int]]:
-    """Split range(n) into at most `chunks` consecutive, near-equal pieces.
+def chunk_bounds(n: int, workers: int, rounds: int) -> list[tuple[int, int]]:
+    """Split range(n) into `workers * rounds` consecutive pieces (fewer if n is small).
 
-    >>> chunk_bounds(10, 3)
+    Workers take pieces in order as they come free. Each round holds `workers` near-equal pieces,
+    and the rounds shrink (weights rounds, rounds - 1, ..., 1): the last pieces given out are
+    small, so the workers finish close together however uneven the episodes are.
+
+    >>> chunk_bounds(10, 3, 1)
     [(0, 3), (3, 7), (7, 10)]
+    >>> chunk_bounds(100, 2, 4)
+    [(0, 20), (20, 40), (40, 55), (55, 70), (70, 80), (80, 90), (90, 95), (95, 100)]
     """
-    chunks = max(1, min(chunks, n))
-    edges = [round(i * n / chunks) for i in range(chunks + 1)]
+    weights = [r for r in range(rounds, 0, -1) for _ in range(workers)]
+    if len(weights) > n:  # fewer candidates than pieces: one each
+        weights = [1] * max(1, n)
+    total, cumulative, edges = sum(weights), 0, [0]
+    for weight in weights:
+        cumulative += weight
+        edges.append(round(cumulative * n / total))
     return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 
@@ -230,7 +241,8 @@ class Evaluator:
         setup: what the workers build.
         backend: "serial" (in this process) or "process" (a `WorkerPool`).
         workers: worker processes.
-        chunks_per_worker: chunks per worker and evaluation, for load balance.
+        chunks_per_worker: chunks per worker and evaluation, in rounds of shrinking chunks (load
+            balance; see `chunk_bounds`).
         chunk_timeout: seconds a chunk may take before its worker is killed and the chunk retried;
             0 derives a generous one from the chunk's size and the episode limit.
         retries: how many times a chunk whose worker died or hung is given again.
@@ -249,7 +261,8 @@ class Evaluator:
     ) -> None:
         self.setup = setup
         self.backend = backend
-        self.chunks = workers * chunks_per_worker if backend != "serial" else 1
+        self.workers = workers if backend != "serial" else 1
+        self.rounds = chunks_per_worker if backend != "serial" else 1
         self.chunk_timeout = chunk_timeout
         self.layout = setup.layout()
         self._local: Worker | None = None
@@ -266,7 +279,7 @@ class Evaluator:
             ray_pool = RayPool(
                 workers, _init_worker, (setup,), retries=retries, address=ray_address
             )
-            self.chunks = ray_pool.workers * chunks_per_worker  # on a cluster: one actor per CPU
+            self.workers = ray_pool.workers  # on a cluster: one actor per CPU
             self._pool = ray_pool
         else:
             self._local = Worker(setup)
@@ -292,7 +305,7 @@ class Evaluator:
         """
         if isinstance(params, np.ndarray):
             params = np.ascontiguousarray(params, dtype=np.float32)
-        bounds = chunk_bounds(len(params), self.chunks)
+        bounds = chunk_bounds(len(params), self.workers, self.rounds)
         if self._local is not None:
             parts = [self._local.play(params[a:b], a, seeds, sample_key, record) for a, b in bounds]
             return _combine(parts, sample_key)

@@ -1,11 +1,15 @@
+import itertools
+
 import fake_envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from evolve import envs
 from evolve.errors import EnvFault
-from evolve.evaluation import Evaluator, Setup
+from evolve.evaluation import Evaluator, Setup, chunk_bounds
 from evolve.lockstep import CartPoleLockstep, SubEnvLoop, open_lockstep
 from evolve.policy import MLPActor
 from evolve.rollout import play
@@ -156,3 +160,17 @@ def test_env_exception_becomes_env_fault_from_a_worker():
     assert info.value.env_id == "fake_envs:Raising-v0"
     assert "RuntimeError: boom in step" in str(info.value)
     assert "Traceback" in info.value.traceback_text
+
+
+@settings(deadline=None)
+@given(n=st.integers(1, 400), workers=st.integers(1, 8), rounds=st.integers(1, 6))
+def test_chunks_cover_the_population_in_shrinking_rounds(n, workers, rounds):
+    bounds = chunk_bounds(n, workers, rounds)
+    assert [a for a, _ in bounds] == [0] + [b for _, b in bounds[:-1]] and bounds[-1][1] == n
+    sizes = [b - a for a, b in bounds]
+    assert min(sizes) >= 1 and len(sizes) <= workers * rounds
+    if n >= 4 * workers * rounds:  # enough candidates for every round to be full
+        assert len(sizes) == workers * rounds
+        per_round = [sizes[r * workers : (r + 1) * workers] for r in range(rounds)]
+        assert all(max(r) - min(r) <= 1 for r in per_round)  # a round is near-equal
+        assert all(min(a) >= max(b) - 1 for a, b in itertools.pairwise(per_round))  # shrinking

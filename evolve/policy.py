@@ -80,7 +80,8 @@ class CategoricalHead(ActionHead):
 
     def greedy(self, z: np.ndarray) -> np.ndarray:
         """The arg-max output."""
-        return self.start + np.argmax(z, axis=-1).astype(np.int64)
+        index = np.argmax(z, axis=-1).astype(np.int64, copy=False)
+        return index + self.start if self.start else index
 
     def sample(self, z: np.ndarray, key: int, counters: tuple[np.ndarray, ...]) -> np.ndarray:
         """Inverse-CDF sampling of the softmax."""

@@ -8,8 +8,10 @@ processes and saved to `.npz` files loaded with `allow_pickle=False`.
 `NEATNetworks` stacks compiled genomes into one program and maps observations `(P, E, n_inputs)`
 to outputs `(P, E, n_outputs)`: layer `l` of every genome is evaluated together, with a few numpy
 operations per (layer, aggregation) and (layer, activation) pair, whatever P and E are. Every
-operation is elementwise, so a row's result does not depend on what else is stacked with it.
-`NEATActor` turns the outputs into actions with an `ActionHead`, as `MLPActor` does.
+operation is elementwise, so a row's result does not depend on what else is stacked with it (but
+see the median below). The program computes in place in buffers it keeps from call to call for
+the same E, which its subsets share: use a `NEATNetworks` and its subsets from one thread at a
+time. `NEATActor` turns the outputs into actions with an `ActionHead`, as `MLPActor` does.
 
 Semantics are neat-python 2.0's `FeedForwardNetwork`, in float64 like its Python floats:
 
@@ -26,13 +28,15 @@ outputs of that genome and observation are NaN, so a rollout marks the individua
 
 Results agree with neat-python within a few ulps of its elementary functions (numpy's `exp`,
 `tanh`, ... may round differently from `math`'s). Known departures: the median of inputs that
-include NaN follows numpy's sort rather than Python's, and Python 3.12+ sums floats with
-compensation where these networks (like Python 3.11) add left to right. Only neat-python's built-in
-activation and aggregation functions compile; recurrent genomes are refused.
+include NaN follows numpy's sort rather than Python's (and, as the links of stacked genomes are
+padded with inf, it can then depend on the genomes stacked with it), and Python 3.12+ sums floats
+with compensation where these networks (like Python 3.11) add left to right. Only neat-python's
+built-in activation and aggregation functions compile; recurrent genomes are refused.
 """
 
+import functools
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import neat.activations
@@ -62,13 +66,19 @@ _AGGREGATION_CODES = {
     for code, name in enumerate(AGGREGATION_NAMES)
 }
 
+_OVERFLOWING = ("square", "cube")  # where Python's ** raises OverflowError
+_OVERFLOWING_CODES = [ACTIVATION_NAMES.index(name) for name in _OVERFLOWING]
+
 _CONSTANTS = 2  # value columns 0 and 1 hold the constants 0.0 and 1.0 (padding for links)
 
 
-def _clamp(z: Array, lo: float, hi: float) -> Array:
-    """Python's `max(lo, min(hi, z))`, NaN included (it becomes `hi`)."""
-    z = np.where(z < hi, z, hi)
-    return np.where(z > lo, z, lo)
+def _clamp(z: Array, lo: float, hi: float, out: Array | None = None) -> Array:
+    """Python's `max(lo, min(hi, z))`, NaN included (it becomes `hi`), for nonzero `lo` and `hi`.
+
+    `fmin` and `fmax` return their non-NaN operand; with nonzero bounds no signed zero is at stake.
+    """
+    z = np.fmin(z, hi, out=out)
+    return np.fmax(z, lo, out=z)
 
 
 def _hat(v: Array) -> Array:
@@ -79,10 +89,39 @@ def _hat(v: Array) -> Array:
 _SELU_LAMBDA = 1.0507009873554804934193349852946
 _SELU_LAMBDA_ALPHA = _SELU_LAMBDA * 1.6732632423543772848170429916717
 
-# Mirrors of neat/activations.py, operation for operation.
+
+def _constant(value: float) -> Array:
+    """A read-only 0-d float64 array: ufuncs take one faster than a Python float."""
+    array = np.array(value)
+    array.flags.writeable = False
+    return array
+
+
+_MINUS_FIVE, _MINUS_SIXTY, _SIXTY, _ONE = (_constant(v) for v in (-5.0, -60.0, 60.0, 1.0))
+
+
+def _sigmoid(z: Array) -> Array:
+    """`1.0 / (1.0 + exp(-clamp(5.0 * z, -60.0, 60.0)))` computed over z (the common case).
+
+    The exponent is `-5.0 * z` clamped with NaN going to -60.0: the same value, as the bounds are
+    symmetric and negation is exact, in one operation fewer.
+    """
+    np.multiply(_MINUS_FIVE, z, out=z)
+    np.fmin(np.fmax(z, _MINUS_SIXTY, out=z), _SIXTY, out=z)
+    np.exp(z, out=z)
+    return np.divide(_ONE, np.add(_ONE, z, out=z), out=z)
+
+
+def _tanh(z: Array) -> Array:
+    """`tanh(clamp(2.5 * z, -60.0, 60.0))` computed over z."""
+    return np.tanh(_clamp(np.multiply(2.5, z, out=z), -60.0, 60.0, out=z), out=z)
+
+
+# Mirrors of neat/activations.py, the same arithmetic. Each returns activation(z) and may
+# overwrite z with it; square and cube leave z intact (`_Program` checks them for overflow).
 _ACTIVATIONS: dict[str, Callable[[Array], Array]] = {
-    "sigmoid": lambda z: 1.0 / (1.0 + np.exp(-_clamp(5.0 * z, -60.0, 60.0))),
-    "tanh": lambda z: np.tanh(_clamp(2.5 * z, -60.0, 60.0)),
+    "sigmoid": _sigmoid,
+    "tanh": _tanh,
     "sin": lambda z: np.sin(_clamp(5.0 * z, -60.0, 60.0)),
     "gauss": lambda z: np.exp(-5.0 * np.square(_clamp(z, -3.4, 3.4))),
     "relu": lambda z: np.where(z > 0.0, z, 0.0),
@@ -104,6 +143,11 @@ _ACTIVATIONS: dict[str, Callable[[Array], Array]] = {
 }
 
 
+def _same(x: Array) -> Array:
+    """The identity, as the key of plain max and min."""
+    return x
+
+
 def _extreme(terms: Array, count: Array, key: Callable[[Array], Array], larger: bool) -> Array:
     """Python's `max(x, key=key)` (or `min`): the first term whose key beats all earlier ones."""
     best, best_key = terms[0], key(terms[0])
@@ -115,18 +159,23 @@ def _extreme(terms: Array, count: Array, key: Callable[[Array], Array], larger: 
     return best
 
 
-def _sum(terms: Array, count: Array) -> Array:
-    total = terms[0] + 0.0  # Python's sum: 0 + x0 + x1 + ... left to right (padding adds +0.0)
-    for term in terms[1:]:
-        total = total + term
-    return total
+def _sum(terms: Array, count: Array, out: Array) -> None:
+    """Python's sum: 0 + x0 + x1 + ... left to right (padding adds +0.0)."""
+    if out.size == 1:  # numpy reduces (K, 1, 1) terms along K, pairwise: not left to right
+        np.copyto(out, functools.reduce(np.add, terms, 0.0))
+    else:  # the rows of terms are added elementwise, in order
+        np.add.reduce(terms, axis=0, out=out, initial=0.0)
 
 
-def _product(terms: Array, count: Array) -> Array:
-    total = terms[0].copy()  # functools.reduce(mul, x, 1.0): 1.0 * x0 * x1 ... (padding: * 1.0)
-    for term in terms[1:]:
-        total = total * term
-    return total
+def _product(terms: Array, count: Array, out: Array) -> None:
+    """functools.reduce(mul, x, 1.0): 1.0 * x0 * x1 ... left to right (padding: * 1.0)."""
+    np.multiply.reduce(terms, axis=0, out=out)
+
+
+def _mean(terms: Array, count: Array, out: Array) -> None:
+    """The sum over the count (neat's mean), 0.0 for no links."""
+    _sum(terms, count, out)
+    np.copyto(out, np.where(count > 0, out / np.maximum(count, 1), 0.0))
 
 
 def _median(terms: Array, count: Array) -> Array:
@@ -140,15 +189,16 @@ def _median(terms: Array, count: Array) -> Array:
 
 
 # Mirrors of neat/aggregations.py on `terms` (K, m, E): K links (padded) of m nodes, with `count`
-# (m, 1) real links per node. An empty list gives 0.0 (product: 1.0, sum: 0).
-_AGGREGATIONS: dict[str, Callable[[Array, Array], Array]] = {
+# (m, 1) real links per node. Each writes the aggregate into `out` (m, E) and may overwrite
+# `terms`. An empty list gives 0.0 (product: 1.0, sum: 0).
+_AGGREGATIONS: dict[str, Callable[[Array, Array, Array], object]] = {
     "product": _product,
     "sum": _sum,
-    "max": lambda t, c: np.where(c > 0, _extreme(t, c, lambda x: x, True), 0.0),
-    "min": lambda t, c: np.where(c > 0, _extreme(t, c, lambda x: x, False), 0.0),
-    "maxabs": lambda t, c: np.where(c > 0, _extreme(t, c, np.abs, True), 0.0),
-    "median": lambda t, c: np.where(c > 0, _median(t, c), 0.0),
-    "mean": lambda t, c: np.where(c > 0, _sum(t, c) / np.maximum(c, 1), 0.0),
+    "max": lambda t, c, out: np.copyto(out, np.where(c > 0, _extreme(t, c, _same, True), 0.0)),
+    "min": lambda t, c, out: np.copyto(out, np.where(c > 0, _extreme(t, c, _same, False), 0.0)),
+    "maxabs": lambda t, c, out: np.copyto(out, np.where(c > 0, _extreme(t, c, np.abs, True), 0.0)),
+    "median": lambda t, c, out: np.copyto(out, np.where(c > 0, _median(t, c), 0.0)),
+    "mean": _mean,
 }
 
 _FIELDS = tuple(
@@ -339,9 +389,9 @@ class _Group:
     """The nodes of one layer sharing an aggregation, with their links padded to K."""
 
     aggregation: str
-    rows: Array  # (m,) rows within the layer
+    rows: Array | slice  # (m,) rows within the layer; a slice when they are consecutive
     src: Array  # (K, m) columns read (padding reads a constant)
-    weight: Array  # (K, m, 1)
+    weight: Array  # (K, m, 1), or (K, m, E) once widened
     count: Array  # (m, 1) real links per node
 
 
@@ -350,11 +400,45 @@ class _Layer:
     """One layer of every stacked genome; its nodes' values go to columns start:start + m."""
 
     start: int
-    bias: Array  # (m, 1)
-    response: Array  # (m, 1)
+    bias: Array  # (m, 1), or (m, E) once widened
+    response: Array  # (m, 1), or (m, E) once widened
     genome: Array  # (m,) stacked genome of each node
     groups: list[_Group]
     activations: list[tuple[str, int, int]]  # rows a:b of the layer share an activation
+
+    def widen(self, episodes: int) -> "_Layer":
+        """The layer with its parameters repeated for each of E episodes.
+
+        numpy broadcasts an (m, 1) operand over (m, E) in inner loops of E elements; (m, E)
+        operands take one contiguous loop, several times faster for a few episodes.
+        """
+        groups = [replace(g, weight=np.repeat(g.weight, episodes, axis=-1)) for g in self.groups]
+        bias, response = (np.repeat(a, episodes, axis=-1) for a in (self.bias, self.response))
+        return replace(self, bias=bias, response=response, groups=groups)
+
+    def evaluate(self, values: Array, raised: Array | None) -> None:
+        """Compute the layer's columns of `values` (n_cols, E), in place, from earlier columns.
+
+        Where a square or cube overflows, the node's genome is marked in `raised` (n, E).
+        """
+        block = values[self.start : self.start + len(self.bias)]
+        for g in self.groups:
+            terms = values.take(g.src, axis=0)
+            np.multiply(terms, g.weight, out=terms)
+            scattered = not isinstance(g.rows, slice)
+            out = np.empty(terms.shape[1:]) if scattered else block[g.rows]
+            _AGGREGATIONS[g.aggregation](terms, g.count, out)
+            if scattered:
+                block[g.rows] = out
+        np.multiply(self.response, block, out=block)
+        np.add(self.bias, block, out=block)  # z = bias + response * aggregate
+        for name, a, b in self.activations:
+            z = block[a:b]
+            y = _ACTIVATIONS[name](z)
+            if raised is not None and name in _OVERFLOWING:  # Python's ** raises OverflowError
+                np.logical_or.at(raised, self.genome[a:b], np.isinf(y) & np.isfinite(z))
+            if y is not z:
+                z[...] = y
 
 
 def _group(
@@ -371,43 +455,73 @@ def _group(
     link = np.repeat(ptr[nodes], d) + k
     src_pad[k, node] = src[link]
     w_pad[k, node] = w[link]
-    return _Group(name, rows, src_pad, w_pad[:, :, None], d[:, None])
+    consecutive = rows[-1] - rows[0] + 1 == m
+    at = slice(int(rows[0]), int(rows[-1]) + 1) if consecutive else rows
+    return _Group(name, at, src_pad, w_pad[:, :, None], d[:, None])
+
+
+@dataclass(frozen=True)
+class _Workspace:
+    """A program's arrays for E episodes, reused from step to step."""
+
+    values: Array  # (n_cols, E); columns 0 and 1 hold the constants
+    layers: list[_Layer]  # widened to E episodes
+    inputs: Array  # (n, E, n_inputs) where each input is in values.reshape(-1)
+    outputs: Array  # (n, E, n_outputs) where each output is in values.reshape(-1)
 
 
 @dataclass(frozen=True)
 class _Program:
-    """Stacked genomes: value columns, layers, and the columns `(P, n_outputs)` of the outputs."""
+    """Stacked genomes: value columns, layers, and the columns `(P, n_outputs)` of the outputs.
+
+    `run` reuses one workspace (the value columns and the layers widened to E episodes) from step
+    to step, so a program, and every `NEATNetworks` view of it, serves one thread at a time.
+    """
 
     n: int
     n_inputs: int
     n_cols: int
     layers: list[_Layer]
     out_cols: Array
+    overflows: bool  # some node's activation is square or cube
+    _workspaces: dict[int, _Workspace] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
 
-    def run(self, obs: Array) -> Array:
-        """Outputs `(P, E, n_outputs)` for float64 observations `(P, E, n_inputs)`."""
-        episodes = obs.shape[1]
-        values = np.empty((self.n_cols, episodes))
-        values[0], values[1] = 0.0, 1.0
-        values[_CONSTANTS : _CONSTANTS + self.n * self.n_inputs] = obs.transpose(0, 2, 1).reshape(
-            -1, episodes
-        )
-        raised = np.zeros((self.n, episodes), dtype=bool)  # where neat-python would raise
+    def workspace(self, episodes: int) -> _Workspace:
+        """The arrays for E episodes, made on first use (and kept while E stays the same)."""
+        if episodes not in self._workspaces:
+            self._workspaces.clear()  # keep one: the episode count rarely changes
+            values = np.zeros((self.n_cols, episodes))
+            values[1] = 1.0
+            episode = np.arange(episodes)[:, None]
+            rows = np.arange(self.n)[:, None, None]
+            inputs = _CONSTANTS + rows * self.n_inputs + np.arange(self.n_inputs)
+            self._workspaces[episodes] = _Workspace(
+                values,
+                [layer.widen(episodes) for layer in self.layers],
+                inputs * episodes + episode,
+                self.out_cols[:, None, :] * episodes + episode,
+            )
+        return self._workspaces[episodes]
+
+    def run(self, obs: Array, rows: Array, inputs: Array, outputs: Array) -> Array:
+        """Outputs `(P, E, n_outputs)` of rows `rows` for float64 observations `(P, E, n_inputs)`.
+
+        `inputs` and `outputs` are the workspace's, at `rows`. The other rows are evaluated too, on
+        whatever inputs they last had; no row reads another's columns.
+        """
+        space = self.workspace(obs.shape[1])
+        flat = space.values.reshape(-1)
+        flat[inputs] = obs
+        raised = np.zeros((self.n, obs.shape[1]), dtype=bool) if self.overflows else None
         with np.errstate(all="ignore"):  # inf and NaN propagate as in Python floats
-            for layer in self.layers:
-                agg = np.empty((len(layer.bias), episodes))
-                for g in layer.groups:
-                    agg[g.rows] = _AGGREGATIONS[g.aggregation](values[g.src] * g.weight, g.count)
-                z = layer.bias + layer.response * agg
-                for name, a, b in layer.activations:
-                    y = _ACTIVATIONS[name](z[a:b])
-                    if name in ("square", "cube"):  # Python's ** overflows with OverflowError
-                        overflow = np.isinf(y) & np.isfinite(z[a:b])
-                        np.logical_or.at(raised, layer.genome[a:b], overflow)
-                    values[layer.start + a : layer.start + b] = y
-        out = values[self.out_cols].transpose(0, 2, 1)
-        out[raised] = np.nan
-        return np.ascontiguousarray(out)
+            for layer in space.layers:
+                layer.evaluate(space.values, raised)
+        out = flat[outputs]
+        if raised is not None:  # where neat-python would raise
+            out[raised[rows]] = np.nan
+        return out
 
 
 def _stack(genomes: Sequence[CompiledGenome]) -> _Program:
@@ -416,7 +530,9 @@ def _stack(genomes: Sequence[CompiledGenome]) -> _Program:
     n_nodes = np.array([len(g.node_key) for g in genomes], dtype=np.int64)
     node_offset = np.concatenate([[0], np.cumsum(n_nodes)])
     cat = {name: np.concatenate([getattr(g, name) for g in genomes]) for name in _FIELDS[1:6]}
-    deg = np.concatenate([np.diff(g.link_ptr) for g in genomes])
+    # Links per node: all link_ptr differenced at once, without the differences across genomes.
+    across = node_offset[1:-1] + np.arange(p - 1)
+    deg = np.delete(np.diff(np.concatenate([g.link_ptr for g in genomes])), across)
     ptr = np.concatenate([[0], np.cumsum(deg)])
     node_genome = np.repeat(np.arange(p), n_nodes)
 
@@ -467,7 +583,8 @@ def _stack(genomes: Sequence[CompiledGenome]) -> _Program:
                 runs,
             )
         )
-    return _Program(p, n_in, first_node + len(order), layers, out_cols)
+    overflows = bool(np.isin(cat["activation"], _OVERFLOWING_CODES).any())
+    return _Program(p, n_in, first_node + len(order), layers, out_cols, overflows)
 
 
 class NEATNetworks:
@@ -494,7 +611,8 @@ class NEATNetworks:
         if any((g.n_inputs, g.n_outputs) != (self.n_inputs, self.n_outputs) for g in genomes):
             raise ValueError("stacked NEAT genomes must share their numbers of inputs and outputs")
         self._program = _stack(self.genomes)
-        self._rows: Array | None = None  # rows of the program in use; None for all
+        self._rows = np.arange(self.n)  # rows of the program in use
+        self._indices: tuple[int, Array, Array] | None = None  # E, the rows' input/output indices
 
     def outputs(self, obs: Array) -> Array:
         """Network outputs `(P, E, n_outputs)` float64 for observations `(P, E, n_inputs)`."""
@@ -503,11 +621,12 @@ class NEATNetworks:
             raise ValueError(
                 f"expected observations shaped ({self.n}, E, {self.n_inputs}), got {obs.shape}"
             )
-        if self._rows is None:
-            return self._program.run(obs)
-        padded = np.zeros((self._program.n, *obs.shape[1:]))
-        padded[self._rows] = obs
-        return self._program.run(padded)[self._rows]
+        episodes = obs.shape[1]
+        if self._indices is None or self._indices[0] != episodes:
+            space = self._program.workspace(episodes)
+            self._indices = (episodes, space.inputs[self._rows], space.outputs[self._rows])
+        _, inputs, outputs = self._indices
+        return self._program.run(obs, self._rows, inputs, outputs)
 
     def subset(self, rows: Array) -> "NEATNetworks":
         """The networks of the given rows.
@@ -517,14 +636,23 @@ class NEATNetworks:
         """
         rows = np.asarray(rows, dtype=np.int64).reshape(-1)
         genomes = [self.genomes[r] for r in rows]
-        used = rows if self._rows is None else self._rows[rows]
+        used = self._rows[rows]
         if 2 * len(used) <= self._program.n:
             return NEATNetworks(genomes)
         view = object.__new__(NEATNetworks)
         view.genomes, view.n = tuple(genomes), len(genomes)
         view.n_inputs, view.n_outputs = self.n_inputs, self.n_outputs
-        view._program, view._rows = self._program, used
+        view._program, view._rows, view._indices = self._program, used, None
         return view
+
+
+def _all_finite(z: Array) -> Array:
+    """`np.isfinite(z).all(axis=-1)`, one output at a time: numpy reduces a short axis slowly."""
+    finite = np.isfinite(z)
+    every = finite[..., 0]
+    for j in range(1, z.shape[-1]):
+        every = every & finite[..., j]
+    return every
 
 
 class NEATActor:
@@ -564,7 +692,7 @@ class NEATActor:
 
         """
         z = self.networks.outputs(obs)
-        finite = np.isfinite(z).all(axis=-1)
+        finite = _all_finite(z)
         if self.sample_key is None:
             return self.head.greedy(z), finite
         counters = (

@@ -334,6 +334,50 @@ def test_outputs_are_nan_where_neat_python_raises_overflow_error(tmp_path):
     assert out[1, 1].tolist() == net.activate([float("inf")]) == [1.0]  # inf**3 does not raise
 
 
+def test_sums_add_left_to_right_from_zero_like_python_floats(tmp_path):
+    # Python 3.11's sum: ((0 + x0) + x1) + ..., whatever the numbers of nodes and episodes. Here
+    # a pairwise sum (numpy's, along a lone reduced axis) gives 7.0 for the ones, and a sum
+    # starting from x0 rather than 0 gives -0.0 for the signed zeros (then -0.0 + 1.0 * -0.0).
+    config = make_config(tmp_path, num_inputs=9, num_outputs=1, num_hidden=0)
+    weights = [1e16, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, -1e16]
+    connections = {(-1 - i, 0): (w, True) for i, w in enumerate(weights)}
+    genome = hand_genome(config, {0: ("identity", "sum", -0.0, 1.0)}, connections)
+    compiled = compile_genome(genome, config)
+    signed_zeros = np.where(np.array(weights) > 0, -0.0, 0.0)  # every x * w is -0.0
+    for x in [np.ones(9), signed_zeros]:
+        total = 0
+        for v, w in zip(x, weights, strict=True):
+            total += float(v) * w
+        assert -0.0 + 1.0 * total == 0.0 and not np.signbit(-0.0 + 1.0 * total)
+        for n, episodes in [(1, 1), (1, 3), (2, 1)]:
+            out = NEATNetworks([compiled] * n).outputs(np.broadcast_to(x, (n, episodes, 9)))
+            assert (out == 0.0).all() and not np.signbit(out).any()
+
+
+def test_reused_buffers_carry_nothing_over_between_calls(tmp_path):
+    # Each program keeps its value buffers from call to call; whatever the rows (subsets) and
+    # the episode count, every call must give what a fresh network gives, and earlier results
+    # must stay as they were. (Not median: with NaN among its inputs, the padding of the links
+    # of a stacked genome can change which value numpy's sort puts in the middle.)
+    config = make_config(tmp_path, aggregations=[a for a in AGGREGATION_NAMES if a != "median"])
+    compiled = [compile_genome(g, config) for g in random_genomes(config, 24, seed=16)]
+    rng = np.random.default_rng(17)
+    stacked, rows = NEATNetworks(compiled), np.arange(len(compiled))
+    networks, kept = stacked, []
+    for episodes in [5, 5, 2, 5, 1, 5, 5, 3]:
+        if len(rows) > 2:
+            pick = np.sort(rng.permutation(len(rows))[: len(rows) - 3])
+            networks, rows = networks.subset(pick), rows[pick]
+        for net, at in [(networks, rows), (stacked, np.arange(len(compiled)))]:
+            obs = rng.normal(size=(len(at), episodes, 3)) * 10.0 ** rng.integers(-1, 3, (1, 1, 3))
+            obs[rng.random(obs.shape) < 0.05] = np.nan
+            out = net.outputs(obs)
+            fresh = [NEATNetworks([compiled[r]]).outputs(obs[k : k + 1]) for k, r in enumerate(at)]
+            assert np.array_equal(out, np.concatenate(fresh), equal_nan=True)
+            kept.append((out, out.copy()))
+    assert all(np.array_equal(out, copy, equal_nan=True) for out, copy in kept)
+
+
 def test_the_built_in_functions_are_neat_pythons():
     assert ACTIVATION_NAMES == tuple(neat.activations.ActivationFunctionSet().functions)
     assert AGGREGATION_NAMES == tuple(neat.aggregations.AggregationFunctionSet().functions)

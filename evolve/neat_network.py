@@ -28,8 +28,7 @@ outputs of that genome and observation are NaN, so a rollout marks the individua
 
 Results agree with neat-python within a few ulps of its elementary functions (numpy's `exp`,
 `tanh`, ... may round differently from `math`'s). Known departures: the median of inputs that
-include NaN follows numpy's sort rather than Python's (and, as the links of stacked genomes are
-padded with inf, it can then depend on the genomes stacked with it), and Python 3.12+ sums floats
+include NaN follows numpy's sort (NaN last) rather than Python's, and Python 3.12+ sums floats
 with compensation where these networks (like Python 3.11) add left to right. Only neat-python's
 built-in activation and aggregation functions compile; recurrent genomes are refused.
 """
@@ -181,7 +180,9 @@ def _mean(terms: Array, count: Array, out: Array) -> None:
 def _median(terms: Array, count: Array) -> Array:
     # neat's median2: the middle term, the mean of the two middle ones for an even count.
     live = np.arange(len(terms))[:, None, None] < count
-    ordered = np.sort(np.where(live, terms, np.inf), axis=0)
+    # Padding is NaN, which sorts after every real term, NaN included: the middle terms do not
+    # depend on how many links the genomes stacked with this one have.
+    ordered = np.sort(np.where(live, terms, np.nan), axis=0)
     nodes = np.arange(terms.shape[1])
     low = ordered[(count[:, 0] - 1) // 2, nodes]
     high = ordered[count[:, 0] // 2, nodes]

@@ -357,9 +357,9 @@ def test_sums_add_left_to_right_from_zero_like_python_floats(tmp_path):
 def test_reused_buffers_carry_nothing_over_between_calls(tmp_path):
     # Each program keeps its value buffers from call to call; whatever the rows (subsets) and
     # the episode count, every call must give what a fresh network gives, and earlier results
-    # must stay as they were. (Not median: with NaN among its inputs, the padding of the links
-    # of a stacked genome can change which value numpy's sort puts in the middle.)
-    config = make_config(tmp_path, aggregations=[a for a in AGGREGATION_NAMES if a != "median"])
+    # must stay as they were. NaN inputs included: they must not let the padding of stacked
+    # genomes' links (median's sort) change a row.
+    config = make_config(tmp_path, aggregations=list(AGGREGATION_NAMES))
     compiled = [compile_genome(g, config) for g in random_genomes(config, 24, seed=16)]
     rng = np.random.default_rng(17)
     stacked, rows = NEATNetworks(compiled), np.arange(len(compiled))

@@ -22,7 +22,7 @@ from evolve import envs, lockstep, neat_heads, store
 from evolve.config import Config
 from evolve.envs import EnvInfo
 from evolve.errors import RunFailure, UsageError
-from evolve.neat_network import CompiledGenome, NEATActor, NEATNetworks
+from evolve.neat_network import CompiledGenome, GenomeBatch, NEATActor, NEATNetworks
 from evolve.policy import MLPActor, MLPLayout
 from evolve.pool import TaskLost, WorkerPool
 from evolve.rollout import Actor, Episodes, Trajectory, play
@@ -71,6 +71,18 @@ class Setup:
         if self.neat_outputs:
             return NEATActor(NEATNetworks(candidates), layout.head, ids, sample_key)
         return MLPActor(layout, candidates, ids=ids, sample_key=sample_key)
+
+    def batch(self, candidates: Any) -> Any:
+        """Candidates in the form chunks are cut from and sent in.
+
+        Contiguous float32 parameter rows, or NEAT genomes packed into one `GenomeBatch` (a
+        dozen arrays to pickle, not a dozen per genome).
+        """
+        if self.neat_outputs:
+            return (
+                candidates if isinstance(candidates, GenomeBatch) else GenomeBatch.pack(candidates)
+            )
+        return np.ascontiguousarray(candidates, dtype=np.float32)
 
     def champion_arrays(self, candidates: Any, index: int) -> dict[str, np.ndarray]:
         """Candidate `index` as the arrays of a champion file."""
@@ -303,8 +315,7 @@ class Evaluator:
         Raises:
             RunFailure: a chunk kept killing or hanging its worker (`label` names the occasion).
         """
-        if isinstance(params, np.ndarray):
-            params = np.ascontiguousarray(params, dtype=np.float32)
+        params = self.setup.batch(params)
         bounds = chunk_bounds(len(params), self.workers, self.rounds)
         if self._local is not None:
             parts = [self._local.play(params[a:b], a, seeds, sample_key, record) for a, b in bounds]

@@ -310,6 +310,111 @@ class CompiledGenome:
         return genome
 
 
+_NODE_FIELDS = _FIELDS[:6]  # one value per node
+_LINK_FIELDS = ("link_src", "link_weight")  # one value per link
+
+
+def _ranges(starts: Array, counts: Array) -> Array:
+    """The indices `starts[i] + 0, 1, ..., counts[i] - 1`, for every i in turn."""
+    ends = np.cumsum(counts)
+    return np.repeat(starts - ends + counts, counts) + np.arange(ends[-1] if len(ends) else 0)
+
+
+@dataclass(frozen=True, eq=False)
+class GenomeBatch:
+    """Compiled genomes packed field by field: one array per field for the whole batch.
+
+    This is what workers are sent. It pickles as a dozen arrays however many genomes it holds,
+    where a list of `CompiledGenome`s pickles a dozen arrays per genome (2.1 ms to pickle 75
+    CartPole genomes, 1.1 ms to unpickle them); it is also what `NEATNetworks` stacks.
+
+    Attributes:
+        n_inputs: number of network inputs.
+        node_ptr: `(P + 1,)` genome g's nodes are `node_ptr[g]:node_ptr[g + 1]` of the node arrays.
+        node_key, layer, activation, aggregation, bias, response: `(N,)` the genomes' per-node
+            arrays (as in `CompiledGenome`), one after another.
+        degree: `(N,)` links of each node.
+        link_src, link_weight: `(M,)` the nodes' links, node after node (columns stay local to
+            each genome, as in `CompiledGenome`).
+        output_col: `(P, n_outputs)` each genome's output columns.
+    """
+
+    n_inputs: int
+    node_ptr: Array
+    node_key: Array
+    layer: Array
+    activation: Array
+    aggregation: Array
+    bias: Array
+    response: Array
+    degree: Array
+    link_src: Array
+    link_weight: Array
+    output_col: Array
+
+    @classmethod
+    def pack(cls, genomes: Sequence[CompiledGenome]) -> "GenomeBatch":
+        """One batch of the genomes, in order; they must share their input and output counts."""
+        if not genomes:
+            raise ValueError("a batch of NEAT genomes needs at least one genome")
+        n_inputs, n_outputs = genomes[0].n_inputs, genomes[0].n_outputs
+        if any((g.n_inputs, g.n_outputs) != (n_inputs, n_outputs) for g in genomes):
+            raise ValueError("stacked NEAT genomes must share their numbers of inputs and outputs")
+        fields = {
+            name: np.concatenate([getattr(g, name) for g in genomes])
+            for name in _NODE_FIELDS + _LINK_FIELDS
+        }
+        return cls(
+            n_inputs=n_inputs,
+            node_ptr=np.concatenate([[0], np.cumsum([len(g.node_key) for g in genomes])]),
+            degree=np.concatenate([np.diff(g.link_ptr) for g in genomes]),
+            output_col=np.stack([g.output_col for g in genomes]),
+            **fields,
+        )
+
+    def __len__(self) -> int:
+        return len(self.node_ptr) - 1
+
+    @property
+    def n_outputs(self) -> int:
+        """Number of network outputs."""
+        return int(self.output_col.shape[1])
+
+    def __getitem__(self, index: int | slice) -> Any:
+        """Genome `index` as a `CompiledGenome`, or the batch of a slice of the genomes."""
+        if isinstance(index, slice):
+            return self.take(np.arange(len(self))[index])
+        a, b = self.node_ptr[index], self.node_ptr[index + 1]
+        links = np.concatenate([[0], np.cumsum(self.degree[a:b])])
+        first = int(self.degree[:a].sum())
+        fields = {name: getattr(self, name)[a:b] for name in _NODE_FIELDS}
+        return CompiledGenome(
+            n_inputs=self.n_inputs,
+            link_ptr=links,
+            link_src=self.link_src[first : first + links[-1]],
+            link_weight=self.link_weight[first : first + links[-1]],
+            output_col=self.output_col[index],
+            **fields,
+        )
+
+    def take(self, rows: Array) -> "GenomeBatch":
+        """The batch of the given genomes, in the given order."""
+        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
+        counts = np.diff(self.node_ptr)[rows]
+        nodes = _ranges(self.node_ptr[rows], counts)
+        first_link = np.cumsum(self.degree) - self.degree
+        links = _ranges(first_link[nodes], self.degree[nodes])
+        fields = {name: getattr(self, name)[nodes] for name in _NODE_FIELDS}
+        fields |= {name: getattr(self, name)[links] for name in _LINK_FIELDS}
+        return GenomeBatch(
+            n_inputs=self.n_inputs,
+            node_ptr=np.concatenate([[0], np.cumsum(counts)]),
+            degree=self.degree[nodes],
+            output_col=self.output_col[rows],
+            **fields,
+        )
+
+
 def _builtin(kind: str, defs: Any, name: str, node: int) -> int:
     """The code of the function `defs` registers as `name`; ValueError unless it is a built-in."""
     code = (_ACTIVATION_CODES if kind == "activation" else _AGGREGATION_CODES).get(defs.get(name))
@@ -525,15 +630,13 @@ class _Program:
         return out
 
 
-def _stack(genomes: Sequence[CompiledGenome]) -> _Program:
+def _stack(batch: GenomeBatch) -> _Program:
     """Merge genomes into one program evaluating layer `l` of every genome together."""
-    p, n_in = len(genomes), genomes[0].n_inputs
-    n_nodes = np.array([len(g.node_key) for g in genomes], dtype=np.int64)
-    node_offset = np.concatenate([[0], np.cumsum(n_nodes)])
-    cat = {name: np.concatenate([getattr(g, name) for g in genomes]) for name in _FIELDS[1:6]}
-    # Links per node: all link_ptr differenced at once, without the differences across genomes.
-    across = node_offset[1:-1] + np.arange(p - 1)
-    deg = np.delete(np.diff(np.concatenate([g.link_ptr for g in genomes])), across)
+    p, n_in = len(batch), batch.n_inputs
+    node_offset = batch.node_ptr
+    n_nodes = np.diff(node_offset)
+    cat = {name: getattr(batch, name) for name in _NODE_FIELDS[1:]}
+    deg = batch.degree
     ptr = np.concatenate([[0], np.cumsum(deg)])
     node_genome = np.repeat(np.arange(p), n_nodes)
 
@@ -551,9 +654,9 @@ def _stack(genomes: Sequence[CompiledGenome]) -> _Program:
         out[is_node] = column[node_offset[genome[is_node]] + local[is_node] - _CONSTANTS - n_in]
         return out
 
-    src = to_global(np.concatenate([g.link_src for g in genomes]), np.repeat(node_genome, deg))
-    weight = np.concatenate([g.link_weight for g in genomes])
-    out_local = np.stack([g.output_col for g in genomes])
+    src = to_global(batch.link_src, np.repeat(node_genome, deg))
+    weight = batch.link_weight
+    out_local = batch.output_col
     out_cols = to_global(out_local, np.repeat(np.arange(p), out_local.shape[1]).reshape(p, -1))
 
     layers = []
@@ -602,16 +705,12 @@ class NEATNetworks:
     [[[1.5]], [[-2.5]]]
     """
 
-    def __init__(self, genomes: Sequence[CompiledGenome]) -> None:
+    def __init__(self, genomes: "Sequence[CompiledGenome] | GenomeBatch") -> None:
         """Stack the genomes (all with the same numbers of inputs and outputs)."""
-        self.genomes = tuple(genomes)
-        if not self.genomes:
-            raise ValueError("NEATNetworks needs at least one genome")
-        self.n = len(self.genomes)
-        self.n_inputs, self.n_outputs = self.genomes[0].n_inputs, self.genomes[0].n_outputs
-        if any((g.n_inputs, g.n_outputs) != (self.n_inputs, self.n_outputs) for g in genomes):
-            raise ValueError("stacked NEAT genomes must share their numbers of inputs and outputs")
-        self._program = _stack(self.genomes)
+        batch = genomes if isinstance(genomes, GenomeBatch) else GenomeBatch.pack(genomes)
+        self.n, self.n_inputs, self.n_outputs = len(batch), batch.n_inputs, batch.n_outputs
+        self._batch = batch  # the genomes of the stacked program
+        self._program = _stack(batch)
         self._rows = np.arange(self.n)  # rows of the program in use
         self._indices: tuple[int, Array, Array] | None = None  # E, the rows' input/output indices
 
@@ -635,15 +734,17 @@ class NEATNetworks:
         The subset keeps evaluating the stacked program (rows do not depend on what else is
         stacked) until it uses half of its rows or fewer; then it stacks its genomes anew.
         """
-        rows = np.asarray(rows, dtype=np.int64).reshape(-1)
-        genomes = [self.genomes[r] for r in rows]
-        used = self._rows[rows]
+        used = self._rows[np.asarray(rows, dtype=np.int64).reshape(-1)]
         if 2 * len(used) <= self._program.n:
-            return NEATNetworks(genomes)
+            return NEATNetworks(self._batch.take(used))
         view = object.__new__(NEATNetworks)
-        view.genomes, view.n = tuple(genomes), len(genomes)
-        view.n_inputs, view.n_outputs = self.n_inputs, self.n_outputs
-        view._program, view._rows, view._indices = self._program, used, None
+        view.n, view.n_inputs, view.n_outputs = len(used), self.n_inputs, self.n_outputs
+        view._batch, view._program, view._rows, view._indices = (
+            self._batch,
+            self._program,
+            used,
+            None,
+        )
         return view
 
 

@@ -1,7 +1,9 @@
 """Compiled NEAT networks against neat-python's own FeedForwardNetwork, on random genomes."""
 
+import pickle
 import random
 from contextlib import contextmanager
+from dataclasses import replace
 
 import neat
 import numpy as np
@@ -14,6 +16,7 @@ from evolve.neat_network import (
     ACTIVATION_NAMES,
     AGGREGATION_NAMES,
     CompiledGenome,
+    GenomeBatch,
     NEATActor,
     NEATNetworks,
     compile_genome,
@@ -418,10 +421,33 @@ def test_stacking_and_subset_give_the_rows_of_single_genome_evaluation_exactly(t
         if n < 30:
             pick = np.arange(n)[::-1]
             sub, rows = sub.subset(pick), rows[pick]
-        assert sub.n == n and sub.genomes == tuple(compiled[r] for r in rows)
+        assert sub.n == n
         assert np.array_equal(sub.outputs(obs[rows]), together[rows], equal_nan=True)
     few_episodes = stacked.outputs(obs[:, :2])  # the episode count changes no row either
     assert np.array_equal(few_episodes, together[:, :2], equal_nan=True)
+
+
+def test_a_batch_packs_slices_and_takes_genomes_exactly(tmp_path):
+    config = make_config(tmp_path)
+    compiled = [compile_genome(g, config) for g in random_genomes(config, 30, seed=9)][:30]
+    batch = GenomeBatch.pack(compiled)
+    assert len(batch) == 30 and batch.n_inputs == 3 and batch.n_outputs == compiled[0].n_outputs
+
+    def same(genome, other):
+        a, b = genome.to_arrays(), other.to_arrays()
+        return a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+
+    assert all(same(batch[k], genome) for k, genome in enumerate(compiled))
+    rows = np.random.default_rng(3).permutation(30)[:12]
+    for part, expected in [
+        (batch.take(rows), [compiled[r] for r in rows]),
+        (batch[7:19], compiled[7:19]),
+    ]:
+        assert len(part) == len(expected) and all(same(part[k], g) for k, g in enumerate(expected))
+    restored = pickle.loads(pickle.dumps(batch[5:25]))
+    assert all(same(restored[k], g) for k, g in enumerate(compiled[5:25]))
+    with pytest.raises(ValueError, match="share their numbers of inputs and outputs"):
+        GenomeBatch.pack([compiled[0], replace(compiled[1], n_inputs=4)])
 
 
 def test_arrays_round_trip_through_npz_without_pickle(tmp_path):

@@ -81,7 +81,7 @@ def test_every_invalid_value_is_one_line_naming_its_key(assignment):
 
 
 VALID = {
-    ("ga", "pop_size"): st.integers(2, 12),
+    ("ga", "pop_size"): st.integers(5, 12),  # at least the default tournament_size
     ("ga", "elite"): st.integers(0, 1),
     ("ga", "selection"): st.sampled_from(["truncation", "tournament"]),
     ("ga", "truncation"): st.floats(0.5, 1.0),

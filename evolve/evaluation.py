@@ -209,7 +209,7 @@ def chunk_bounds(n: int, workers: int, rounds: int) -> list[tuple[int, int]]:
     total, cumulative, edges = sum(weights), 0, [0]
     for weight in weights:
         cumulative += weight
-        edges.append(round(cumulative * n / total))
+        edges.append((cumulative * n + total // 2) // total)  # rounded half up: even rounds
     return [(a, b) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
 
 

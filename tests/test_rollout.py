@@ -4,8 +4,6 @@ import fake_envs  # noqa: F401
 import gymnasium as gym
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from evolve import envs
 from evolve.errors import EnvFault
@@ -162,15 +160,16 @@ def test_env_exception_becomes_env_fault_from_a_worker():
     assert "Traceback" in info.value.traceback_text
 
 
-@settings(deadline=None)
-@given(n=st.integers(1, 400), workers=st.integers(1, 8), rounds=st.integers(1, 6))
-def test_chunks_cover_the_population_in_shrinking_rounds(n, workers, rounds):
-    bounds = chunk_bounds(n, workers, rounds)
-    assert [a for a, _ in bounds] == [0] + [b for _, b in bounds[:-1]] and bounds[-1][1] == n
-    sizes = [b - a for a, b in bounds]
-    assert min(sizes) >= 1 and len(sizes) <= workers * rounds
-    if n >= 4 * workers * rounds:  # enough candidates for every round to be full
-        assert len(sizes) == workers * rounds
-        per_round = [sizes[r * workers : (r + 1) * workers] for r in range(rounds)]
-        assert all(max(r) - min(r) <= 1 for r in per_round)  # a round is near-equal
-        assert all(min(a) >= max(b) - 1 for a, b in itertools.pairwise(per_round))  # shrinking
+@pytest.mark.parametrize("workers", range(1, 9))
+@pytest.mark.parametrize("rounds", range(1, 7))
+def test_chunks_cover_the_population_in_shrinking_rounds(workers, rounds):
+    for n in range(1, 401):
+        bounds = chunk_bounds(n, workers, rounds)
+        assert [a for a, _ in bounds] == [0] + [b for _, b in bounds[:-1]] and bounds[-1][1] == n
+        sizes = [b - a for a, b in bounds]
+        assert min(sizes) >= 1 and len(sizes) <= workers * rounds
+        if n >= 4 * workers * rounds:  # enough candidates for every round to be full
+            assert len(sizes) == workers * rounds
+            per_round = [sizes[r * workers : (r + 1) * workers] for r in range(rounds)]
+            assert all(max(r) - min(r) <= 1 for r in per_round)  # a round is near-equal
+            assert all(min(a) >= max(b) - 1 for a, b in itertools.pairwise(per_round))  # shrinking

@@ -1,0 +1,175 @@
+"""Where a lockstep step's time goes: the env, the policy, and the rollout's own bookkeeping.
+
+One worker's share of each benchmark workload (half of 150 x 5 episodes, in this process, no
+pool) is played with `rollout.play`, timing every `lockstep.step` (gymnasium's
+`CartPoleVectorEnv.step` and evolve's trim of it) and every `actor.act` (forward pass, head,
+finiteness flags); the rest is the rollout's bookkeeping. Workloads:
+
+- GA steady state: the CartPole preset's GA population after `--generations` generations;
+- GA generation 0: its random initial population (most episodes short, a long tail of few);
+- NEAT: neat-python genomes after `--neat-generations` generations of the typical run
+  (`support/neat_cartpole.py`), compiled.
+
+Each is played `--repeats` times; the table gives the fastest repeat (see `support.measure`), in
+microseconds per lockstep step, and the live episodes per step on average.
+
+    python benchmarks/step_costs.py            # ~30 s
+    python benchmarks/step_costs.py --smoke    # tiny, for CI
+"""
+
+import argparse
+import random
+import time
+from collections.abc import Callable
+from typing import Any
+
+import neat
+import numpy as np
+from support import neat_cartpole
+from support.measure import evolve_config, load, machine, table
+
+from evolve import seeding
+from evolve.algorithms import ALGORITHMS
+from evolve.evaluation import Evaluator, Setup
+from evolve.lockstep import Lockstep, open_lockstep
+from evolve.neat_network import compile_genome
+from evolve.rollout import Actor, play
+
+
+class Clock:
+    """Seconds spent in the env and in the policy."""
+
+    def __init__(self) -> None:
+        self.env = self.policy = 0.0
+
+    def timed(self, fn: Callable[..., Any], part: str) -> Callable[..., Any]:
+        """`fn`, adding the time of each call to `part`."""
+
+        def call(*args: Any) -> Any:
+            start = time.perf_counter()
+            result = fn(*args)
+            setattr(self, part, getattr(self, part) + time.perf_counter() - start)
+            return result
+
+        return call
+
+
+class TimedActor:
+    """An actor whose `act` calls are timed, through every subset."""
+
+    def __init__(self, actor: Actor, clock: Clock) -> None:
+        self.actor, self.clock, self.n = actor, clock, actor.n
+        self.act = clock.timed(actor.act, "policy")
+
+    def subset(self, rows: np.ndarray) -> "TimedActor":
+        return TimedActor(self.actor.subset(rows), self.clock)
+
+
+def costs(setup: Setup, candidates: Any, seeds: list[int], repeats: int) -> list[str]:
+    """One table row: the fastest repeat's microseconds per lockstep step, by part."""
+    lockstep: Lockstep = open_lockstep(setup.info, setup.max_episode_steps, setup.vector_env)
+    step = lockstep.step
+    fastest: tuple[float, Clock, Any] | None = None
+    for _ in range(repeats):
+        clock = Clock()
+        lockstep.step = clock.timed(step, "env")  # type: ignore[method-assign]
+        start = time.perf_counter()
+        episodes = play(TimedActor(setup.actor(candidates), clock), lockstep, seeds)
+        total = time.perf_counter() - start
+        if fastest is None or total < fastest[0]:
+            fastest = (total, clock, episodes)
+    assert fastest is not None
+    total, clock, episodes = fastest
+    steps = int(episodes.lengths.max())  # lockstep steps
+    per_step = [clock.env, clock.policy, total - clock.env - clock.policy, total]
+    live = episodes.lengths.sum() / steps
+    return [*(f"{1e6 * t / steps:.1f}" for t in per_step), f"{live:.0f}", f"{steps}"]
+
+
+def evaluate_genomes(genomes: list[tuple[int, Any]], config: neat.Config) -> None:
+    """neat-python's fitness function, in this process: the typical run's `eval_genome`."""
+    for _, genome in genomes:
+        genome.fitness = neat_cartpole.eval_genome(genome, config)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pop-size", type=int, default=150)
+    parser.add_argument("--episodes", type=int, default=5)
+    parser.add_argument("--generations", type=int, default=20, help="of GA learning")
+    parser.add_argument("--neat-generations", type=int, default=10)
+    parser.add_argument("--repeats", type=int, default=15)
+    parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
+    args = parser.parse_args()
+    if args.smoke:
+        args.pop_size, args.generations, args.neat_generations, args.repeats = 10, 1, 1, 1
+    share = args.pop_size // 2  # one of 2 workers' chunk
+
+    cfg, info = evolve_config(
+        "cartpole", [f"ga.pop_size={args.pop_size}", f"evaluation.episodes={args.episodes}"]
+    )
+    setup = Setup.from_config(cfg, info)
+    algo = ALGORITHMS["ga"](cfg.algorithm, setup.layout(), seeding.algorithm_generator(0))
+    gen0 = algo.ask().copy()
+    with Evaluator(setup, "serial", 1, 1) as evaluator:
+        for generation in range(args.generations):
+            seeds = seeding.training_episode_seeds(0, generation, args.episodes)
+            algo.tell(evaluator.evaluate(algo.ask(), seeds).fitness)
+    steady = algo.ask().copy()
+
+    neat_config = neat_cartpole.make_config(args.pop_size)
+    random.seed(0)  # neat-python draws from the global `random`
+    population = neat.Population(neat_config)
+    population.run(evaluate_genomes, args.neat_generations)
+    genomes = [g for _, g in list(population.population.items())[:share]]
+    neat_setup = Setup(
+        info=info,
+        max_episode_steps=cfg.env.max_episode_steps,
+        hidden=(),
+        activation="tanh",
+        action_std=0.1,
+        vector_env=True,
+        neat_outputs=int(neat_config.genome_config.num_outputs),
+    )
+
+    load_before = load()
+    rows = [
+        [
+            f"GA steady state (after {args.generations} generations)",
+            *costs(
+                setup,
+                steady[:share],
+                seeding.training_episode_seeds(0, args.generations, args.episodes),
+                args.repeats,
+            ),
+        ],
+        [
+            "GA generation 0",
+            *costs(
+                setup,
+                gen0[:share],
+                seeding.training_episode_seeds(0, 0, args.episodes),
+                args.repeats,
+            ),
+        ],
+        [
+            f"NEAT (after {args.neat_generations} neat-python generations)",
+            *costs(
+                neat_setup,
+                [compile_genome(g, neat_config) for g in genomes],
+                list(neat_cartpole.SEEDS),
+                args.repeats,
+            ),
+        ],
+    ]
+    print(
+        f"CartPole-v1, one worker's chunk ({share} x {args.episodes} episodes) in this process; "
+        f"us per lockstep step, fastest of {args.repeats}"
+    )
+    print(f"{machine()}; {load_before} before, {load()} after")
+    header = ["workload", "env", "policy", "rollout", "total", "live episodes", "steps"]
+    print(table(header, rows))
+
+
+if __name__ == "__main__":
+    main()

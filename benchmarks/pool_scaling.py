@@ -21,7 +21,16 @@ import multiprocessing.pool
 import os
 import time
 
-from support.measure import best, evolve_config, load, machine, median, rate, table
+from support.measure import (
+    add_set_argument,
+    best,
+    evolve_config,
+    load,
+    machine,
+    median,
+    rate,
+    table,
+)
 
 from evolve import seeding
 from evolve.algorithms import ALGORITHMS
@@ -69,6 +78,67 @@ def reference_rate(pool: multiprocessing.pool.Pool, processes: int, n: int) -> f
     return processes * n / (time.perf_counter() - start)
 
 
+def measure(
+    env_id: str,
+    preset: str | None,
+    assignments: list[str],
+    args: argparse.Namespace,
+    reference: multiprocessing.pool.Pool,
+) -> list[str]:
+    """One table row: the env's evaluation on 1 and 2 workers, and the machine's own scaling."""
+    missing = box2d_missing() if env_id.startswith("LunarLander") else None
+    if missing:
+        return [env_id, "", "", "", "", "", "", "", missing]
+    try:
+        cfg, info = evolve_config(preset, [f"env.id={env_id}", *assignments, *args.set])
+    except UsageError as exc:
+        return [env_id, "", "", "", "", "", "", "", f"skipped: {exc}"]
+    setup = Setup.from_config(cfg, info)
+    algo = ALGORITHMS["ga"](cfg.algorithm, setup.layout(), seeding.algorithm_generator(0))
+    params = algo.ask()
+    seeds = seeding.training_episode_seeds(0, 0, cfg.evaluation.episodes)
+    chunks = cfg.evaluation.chunks_per_worker
+    evaluators, pids = {}, {}
+    for w in (1, 2):
+        before = {p.pid for p in multiprocessing.active_children()}
+        evaluators[w] = Evaluator(setup, "process", w, chunks)
+        pids[w] = [p.pid for p in multiprocessing.active_children() if p.pid not in before]
+    rates: dict[int, list[float]] = {1: [], 2: []}
+    spins: dict[int, list[float]] = {1: [], 2: []}
+    walls, cpus = {1: 0.0, 2: 0.0}, {1: 0.0, 2: 0.0}
+    try:
+        for evaluator in evaluators.values():  # start the workers and make their envs
+            evaluator.evaluate(params, seeds)
+        for _ in range(args.repeats):
+            for workers, evaluator in evaluators.items():
+                cpu = cpu_seconds(pids[workers])
+                start = time.perf_counter()
+                steps = evaluator.evaluate(params, seeds).env_steps
+                wall = time.perf_counter() - start
+                rates[workers].append(steps / wall)
+                walls[workers] += wall
+                cpus[workers] += cpu_seconds(pids[workers]) - cpu
+                spins[workers].append(reference_rate(reference, workers, args.spin))
+    finally:
+        for evaluator in evaluators.values():
+            evaluator.close()
+    one, two = best(rates[1]), best(rates[2])
+    speedup = two / one
+    machine_speedup = best(spins[2]) / best(spins[1])
+    busy = [cpus[w] / (w * walls[w]) for w in (1, 2)]
+    return [
+        env_id,
+        f"{steps:,}",
+        rate(one),
+        rate(two),
+        f"{busy[0]:.0%}, {busy[1]:.0%}",
+        f"{speedup:.2f}x",
+        f"{median(rates[2]) / median(rates[1]):.2f}x",
+        f"{machine_speedup:.2f}x, {median(spins[2]) / median(spins[1]):.2f}x",
+        f">= 1.85x {'met' if speedup >= 1.85 else 'MISSED'}",
+    ]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--pop-size", type=int, default=100)
@@ -77,75 +147,18 @@ def main() -> None:
     parser.add_argument(
         "--spin", type=int, default=4_000_000, help="loop iterations of the machine's reference"
     )
-    parser.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="evolve config (--set)"
-    )
+    add_set_argument(parser)
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
     args = parser.parse_args()
     assignments = [f"ga.pop_size={args.pop_size}", f"evaluation.episodes={args.episodes}"]
     if args.smoke:
         args.repeats, args.spin = 1, 1000
         assignments = ["ga.pop_size=4", "evaluation.episodes=1", "env.max_episode_steps=30"]
-    rows = []
     load_before = load()
-    reference = multiprocessing.get_context("fork").Pool(2)
-    for env_id, preset in ENVS.items():
-        missing = box2d_missing() if env_id.startswith("LunarLander") else None
-        if missing:
-            rows.append([env_id, "", "", "", "", "", "", "", missing])
-            continue
-        try:
-            cfg, info = evolve_config(preset, [f"env.id={env_id}", *assignments, *args.set])
-        except UsageError as exc:
-            rows.append([env_id, "", "", "", "", "", "", "", f"skipped: {exc}"])
-            continue
-        setup = Setup.from_config(cfg, info)
-        algo = ALGORITHMS["ga"](cfg.algorithm, setup.layout(), seeding.algorithm_generator(0))
-        params = algo.ask()
-        seeds = seeding.training_episode_seeds(0, 0, cfg.evaluation.episodes)
-        chunks = cfg.evaluation.chunks_per_worker
-        evaluators, pids = {}, {}
-        for w in (1, 2):
-            before = {p.pid for p in multiprocessing.active_children()}
-            evaluators[w] = Evaluator(setup, "process", w, chunks)
-            pids[w] = [p.pid for p in multiprocessing.active_children() if p.pid not in before]
-        rates: dict[int, list[float]] = {1: [], 2: []}
-        spins: dict[int, list[float]] = {1: [], 2: []}
-        walls, cpus = {1: 0.0, 2: 0.0}, {1: 0.0, 2: 0.0}
-        try:
-            for evaluator in evaluators.values():  # start the workers and make their envs
-                evaluator.evaluate(params, seeds)
-            for _ in range(args.repeats):
-                for workers, evaluator in evaluators.items():
-                    cpu = cpu_seconds(pids[workers])
-                    start = time.perf_counter()
-                    steps = evaluator.evaluate(params, seeds).env_steps
-                    wall = time.perf_counter() - start
-                    rates[workers].append(steps / wall)
-                    walls[workers] += wall
-                    cpus[workers] += cpu_seconds(pids[workers]) - cpu
-                    spins[workers].append(reference_rate(reference, workers, args.spin))
-        finally:
-            for evaluator in evaluators.values():
-                evaluator.close()
-        one, two = best(rates[1]), best(rates[2])
-        speedup = two / one
-        machine_speedup = best(spins[2]) / best(spins[1])
-        busy = [cpus[w] / (w * walls[w]) for w in (1, 2)]
-        rows.append(
-            [
-                env_id,
-                f"{steps:,}",
-                rate(one),
-                rate(two),
-                f"{busy[0]:.0%}, {busy[1]:.0%}",
-                f"{speedup:.2f}x",
-                f"{median(rates[2]) / median(rates[1]):.2f}x",
-                f"{machine_speedup:.2f}x, {median(spins[2]) / median(spins[1]):.2f}x",
-                f">= 1.85x {'met' if speedup >= 1.85 else 'MISSED'}",
-            ]
-        )
-    reference.terminate()
+    with multiprocessing.get_context("fork").Pool(2) as reference:
+        rows = [
+            measure(env_id, preset, assignments, args, reference) for env_id, preset in ENVS.items()
+        ]
     print(
         f"Pool scaling, GA generation 0 (population x episodes as below), evolve's process pool, "
         f"env steps/s, best of {args.repeats} (speed-up from the medians beside it)"

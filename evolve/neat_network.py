@@ -7,9 +7,10 @@ processes and saved to `.npz` files loaded with `allow_pickle=False`.
 
 `NEATNetworks` stacks compiled genomes into one program and maps observations `(P, E, n_inputs)`
 to outputs `(P, E, n_outputs)`: layer `l` of every genome is evaluated together, with a few numpy
-operations per (layer, aggregation) and (layer, activation) pair, whatever P and E are. Every
-operation is elementwise, so a row's result does not depend on what else is stacked with it (but
-see the median below). The program computes in place in buffers it keeps from call to call for
+operations per (layer, aggregation) and (layer, activation) pair, whatever P and E are. Each row
+reads only its own columns, and the reductions over a node's links (padded to the longest in its
+layer) are ordered so that padding changes nothing: a row's result does not depend on what else
+is stacked with it. The program computes in place in buffers it keeps from call to call for
 the same E, which its subsets share: use a `NEATNetworks` and its subsets from one thread at a
 time. `NEATActor` turns the outputs into actions with an `ActionHead`, as `MLPActor` does.
 
@@ -182,7 +183,8 @@ def _median(terms: Array, count: Array) -> Array:
     live = np.arange(len(terms))[:, None, None] < count
     # Padding is NaN, which sorts after every real term, NaN included: the middle terms do not
     # depend on how many links the genomes stacked with this one have.
-    ordered = np.sort(np.where(live, terms, np.nan), axis=0)
+    # A stable sort, too: an unstable one orders -0.0 and 0.0 by the length of the lane.
+    ordered = np.sort(np.where(live, terms, np.nan), axis=0, kind="stable")
     nodes = np.arange(terms.shape[1])
     low = ordered[(count[:, 0] - 1) // 2, nodes]
     high = ordered[count[:, 0] // 2, nodes]
@@ -384,6 +386,7 @@ class GenomeBatch:
         """Genome `index` as a `CompiledGenome`, or the batch of a slice of the genomes."""
         if isinstance(index, slice):
             return self.take(np.arange(len(self))[index])
+        index = range(len(self))[index]  # negative indices count from the end; IndexError
         a, b = self.node_ptr[index], self.node_ptr[index + 1]
         links = np.concatenate([[0], np.cumsum(self.degree[a:b])])
         first = int(self.degree[:a].sum())
@@ -708,6 +711,8 @@ class NEATNetworks:
     def __init__(self, genomes: "Sequence[CompiledGenome] | GenomeBatch") -> None:
         """Stack the genomes (all with the same numbers of inputs and outputs)."""
         batch = genomes if isinstance(genomes, GenomeBatch) else GenomeBatch.pack(genomes)
+        if not len(batch):
+            raise ValueError("NEATNetworks needs at least one genome")
         self.n, self.n_inputs, self.n_outputs = len(batch), batch.n_inputs, batch.n_outputs
         self._batch = batch  # the genomes of the stacked program
         self._program = _stack(batch)

@@ -9,6 +9,7 @@ import neat
 import numpy as np
 import pytest
 from neat.graphs import required_for_output
+from neat.math_util import median2
 
 from evolve import envs
 from evolve.lockstep import open_lockstep
@@ -427,6 +428,37 @@ def test_stacking_and_subset_give_the_rows_of_single_genome_evaluation_exactly(t
     assert np.array_equal(few_episodes, together[:, :2], equal_nan=True)
 
 
+def test_median_of_signed_zeros_does_not_depend_on_what_is_stacked_with_it():
+    # One identity node, median of k inputs with weight 1 and bias -0.0: numpy's default sort
+    # orders -0.0 and 0.0 by the length of the lane, i.e. by the longest genome stacked with it.
+    def genome(k, n_inputs=100):
+        ints = lambda v: np.array(v, dtype=np.int64)  # noqa: E731
+        return CompiledGenome(
+            n_inputs=n_inputs,
+            node_key=ints([0]),
+            layer=ints([0]),
+            activation=ints([ACTIVATION_NAMES.index("identity")]),
+            aggregation=ints([AGGREGATION_NAMES.index("median")]),
+            bias=np.array([-0.0]),
+            response=np.array([1.0]),
+            link_ptr=ints([0, k]),
+            link_src=ints(range(2, 2 + k)),
+            link_weight=np.ones(k),
+            output_col=ints([2 + n_inputs]),
+        )
+
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        k = int(rng.integers(3, 40))
+        x = np.zeros((1, 1, 100))
+        x[0, 0, :k] = rng.choice([0.0, -0.0, 1.0, -1.0], size=k)
+        alone = NEATNetworks([genome(k)]).outputs(x)[0, 0, 0]
+        stacked = NEATNetworks([genome(k), genome(100)]).outputs(np.concatenate([x, x]))[0, 0, 0]
+        python = -0.0 + 1.0 * median2([float(t) for t in x[0, 0, :k]])
+        assert np.signbit(alone) == np.signbit(stacked) == np.signbit(python)
+        assert alone == stacked == python
+
+
 def test_a_batch_packs_slices_and_takes_genomes_exactly(tmp_path):
     config = make_config(tmp_path)
     compiled = [compile_genome(g, config) for g in random_genomes(config, 30, seed=9)][:30]
@@ -438,6 +470,12 @@ def test_a_batch_packs_slices_and_takes_genomes_exactly(tmp_path):
         return a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
 
     assert all(same(batch[k], genome) for k, genome in enumerate(compiled))
+    assert same(batch[-1], compiled[-1]) and same(batch[-30], compiled[0])
+    for outside in (30, -31):
+        with pytest.raises(IndexError):
+            batch[outside]
+    with pytest.raises(ValueError, match="at least one genome"):
+        NEATNetworks(batch[3:3])
     rows = np.random.default_rng(3).permutation(30)[:12]
     for part, expected in [
         (batch.take(rows), [compiled[r] for r in rows]),

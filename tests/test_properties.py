@@ -6,7 +6,7 @@ import types
 import typing
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from evolve import cli, config
@@ -81,7 +81,7 @@ def test_every_invalid_value_is_one_line_naming_its_key(assignment):
 
 
 VALID = {
-    ("ga", "pop_size"): st.integers(5, 12),  # at least the default tournament_size
+    ("ga", "pop_size"): st.integers(2, 12),
     ("ga", "elite"): st.integers(0, 1),
     ("ga", "selection"): st.sampled_from(["truncation", "tournament"]),
     ("ga", "truncation"): st.floats(0.5, 1.0),
@@ -109,6 +109,8 @@ VALID = {
     )
 )
 def test_every_valid_config_runs(tmp_path_factory, values):
+    if values.get(("ga", "selection")) == "tournament":  # a tournament fits in the population
+        assume(values.get(("ga", "tournament_size"), 5) <= values.get(("ga", "pop_size"), 150))
     args = [
         "run",
         "--generations",

@@ -167,9 +167,11 @@ def test_chunks_cover_the_population_in_shrinking_rounds(workers, rounds):
         bounds = chunk_bounds(n, workers, rounds)
         assert [a for a, _ in bounds] == [0] + [b for _, b in bounds[:-1]] and bounds[-1][1] == n
         sizes = [b - a for a, b in bounds]
-        assert min(sizes) >= 1 and len(sizes) <= workers * rounds
-        if n >= 4 * workers * rounds:  # enough candidates for every round to be full
-            assert len(sizes) == workers * rounds
+        assert len(sizes) == min(n, workers * rounds) and min(sizes) >= 1
+        if n >= workers * rounds * (rounds + 1) // 2:  # enough candidates for the weights
             per_round = [sizes[r * workers : (r + 1) * workers] for r in range(rounds)]
             assert all(max(r) - min(r) <= 1 for r in per_round)  # a round is near-equal
             assert all(min(a) >= max(b) - 1 for a, b in itertools.pairwise(per_round))  # shrinking
+        else:
+            assert max(sizes) - min(sizes) <= 1
+    assert chunk_bounds(10, 0, 0) == [(0, 10)]  # no workers or rounds: one piece

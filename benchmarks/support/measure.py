@@ -18,11 +18,16 @@ from evolve.config import Config
 from evolve.envs import EnvInfo
 
 
-def add_evolve_arguments(parser: argparse.ArgumentParser) -> None:
-    """The evolve-side options the peer benchmarks share: config overrides and chunkings to time."""
+def add_set_argument(parser: argparse.ArgumentParser) -> None:
+    """`--set SECTION.KEY=VALUE`, repeatable: evolve config overrides, as on the CLI."""
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="evolve config (--set)"
     )
+
+
+def add_evolve_arguments(parser: argparse.ArgumentParser) -> None:
+    """The evolve-side options the peer benchmarks share: config overrides and chunkings to time."""
+    add_set_argument(parser)
     parser.add_argument(
         "--chunks",
         type=int,

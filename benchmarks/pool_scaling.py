@@ -102,7 +102,11 @@ def measure(
     for w in (1, 2):
         before = {p.pid for p in multiprocessing.active_children()}
         evaluators[w] = Evaluator(setup, "process", w, chunks)
-        pids[w] = [p.pid for p in multiprocessing.active_children() if p.pid not in before]
+        pids[w] = [
+            p.pid
+            for p in multiprocessing.active_children()
+            if p.pid is not None and p.pid not in before
+        ]
     rates: dict[int, list[float]] = {1: [], 2: []}
     spins: dict[int, list[float]] = {1: [], 2: []}
     walls, cpus = {1: 0.0, 2: 0.0}, {1: 0.0, 2: 0.0}

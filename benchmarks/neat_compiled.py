@@ -41,7 +41,7 @@ from support.measure import (
     table,
 )
 
-from evolve.evaluation import Evaluator, Setup
+from evolve.evaluation import Evaluator
 from evolve.neat_network import compile_genome
 
 
@@ -62,15 +62,7 @@ def main() -> None:
     population = neat.Population(neat_config)
 
     cfg, info = evolve_config(None, ["env.id=CartPole-v1", *args.set])
-    setup = Setup(
-        info=info,
-        max_episode_steps=cfg.env.max_episode_steps,
-        hidden=(),
-        activation="tanh",
-        action_std=0.1,
-        vector_env=cfg.evaluation.vector_env,
-        neat_outputs=int(neat_config.genome_config.num_outputs),
-    )
+    setup = neat_cartpole.evolve_setup(cfg, info, neat_config)
     chunkings = list(dict.fromkeys([cfg.evaluation.chunks_per_worker, *args.chunks]))
     neat_rates: list[float] = []
     evolve_rates: dict[int, list[float]] = {c: [] for c in chunkings}

@@ -122,15 +122,7 @@ def main() -> None:
     population = neat.Population(neat_config)
     population.run(evaluate_genomes, args.neat_generations)
     genomes = [g for _, g in list(population.population.items())[:share]]
-    neat_setup = Setup(
-        info=info,
-        max_episode_steps=cfg.env.max_episode_steps,
-        hidden=(),
-        activation="tanh",
-        action_std=0.1,
-        vector_env=True,
-        neat_outputs=int(neat_config.genome_config.num_outputs),
-    )
+    neat_setup = neat_cartpole.evolve_setup(cfg, info, neat_config)
 
     load_before = load()
     rows = [

@@ -15,6 +15,10 @@ from typing import Any
 import gymnasium as gym
 import neat
 
+from evolve.config import Config
+from evolve.envs import EnvInfo
+from evolve.evaluation import Setup
+
 EPISODES = 5
 SEEDS = tuple(range(1000, 1000 + EPISODES))  # the same 5 episodes every generation
 
@@ -117,3 +121,16 @@ def eval_genome(genome: Any, config: neat.Config) -> float:
             total += float(reward)
             done = terminated or truncated
     return total / len(SEEDS)
+
+
+def evolve_setup(cfg: Config, info: EnvInfo, config: neat.Config) -> Setup:
+    """evolve's worker setup for this run's genomes: compiled networks, arg-max of the outputs."""
+    return Setup(
+        info=info,
+        max_episode_steps=cfg.env.max_episode_steps,
+        hidden=(),
+        activation="tanh",
+        action_std=0.1,
+        vector_env=cfg.evaluation.vector_env,
+        neat_outputs=int(config.genome_config.num_outputs),
+    )

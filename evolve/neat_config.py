@@ -318,6 +318,25 @@ def _ini_value(value: Any) -> str:
     return str(value)
 
 
+def load(path: Path | str) -> Any:
+    """neat-python's own parse of an INI file: `neat.Config` with its four default classes."""
+    return neat.Config(
+        neat.DefaultGenome,
+        neat.DefaultReproduction,
+        neat.DefaultSpeciesSet,
+        neat.DefaultStagnation,
+        str(path),
+    )
+
+
+def loads(text: str) -> Any:
+    """`load` of INI text, through a temporary file (neat-python reads only files)."""
+    with tempfile.TemporaryDirectory(prefix="evolve-neat-") as folder:
+        path = Path(folder) / "neat.ini"
+        path.write_text(text)
+        return load(path)
+
+
 def _parse(
     values: Mapping[str, Any],
     num_inputs: int,
@@ -341,20 +360,11 @@ def _parse(
         lines.append(f"[{section}]")
         lines.extend(f"{key} = {_ini_value(value)}" for key, value in items.items())
         lines.append("")
-    with tempfile.TemporaryDirectory(prefix="evolve-neat-") as folder:
-        path = Path(folder) / "neat.ini"
-        path.write_text("\n".join(lines))
-        try:
-            return neat.Config(
-                neat.DefaultGenome,
-                neat.DefaultReproduction,
-                neat.DefaultSpeciesSet,
-                neat.DefaultStagnation,
-                str(path),
-            )
-        except Exception as exc:  # neat-python raises Exception, RuntimeError, NameError, ...
-            message = " ".join(str(exc).split())
-            raise UsageError(f"{origin}: neat-python rejects the config: {message}") from exc
+    try:
+        return loads("\n".join(lines))
+    except Exception as exc:  # neat-python raises Exception, RuntimeError, NameError, ...
+        message = " ".join(str(exc).split())
+        raise UsageError(f"{origin}: neat-python rejects the config: {message}") from exc
 
 
 def config_from_section(

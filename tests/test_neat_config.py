@@ -14,6 +14,7 @@ from evolve.neat_config import (
     RECURRENT_MESSAGE,
     config_from_file,
     config_from_section,
+    load,
     section_values,
 )
 from evolve.neat_network import compile_genome
@@ -220,13 +221,7 @@ def test_errors_name_the_origin_of_each_key():
 
 def test_refusal_of_recurrent_genomes_matches_the_compiler(tmp_path):
     path = standard(tmp_path, replace={"feed_forward            = True": "feed_forward = False"})
-    config = neat.Config(
-        neat.DefaultGenome,
-        neat.DefaultReproduction,
-        neat.DefaultSpeciesSet,
-        neat.DefaultStagnation,
-        str(path),
-    )
+    config = load(path)
     genome = neat.DefaultGenome(1)
     with pytest.raises(ValueError) as info:
         compile_genome(genome, config)

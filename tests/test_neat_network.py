@@ -11,7 +11,7 @@ import pytest
 from neat.graphs import required_for_output
 from neat.math_util import median2
 
-from evolve import envs
+from evolve import envs, neat_config
 from evolve.lockstep import open_lockstep
 from evolve.neat_network import (
     ACTIVATION_NAMES,
@@ -112,13 +112,7 @@ def make_config(
             aggregations=" ".join(aggregations),
         )
     )
-    config = neat.Config(
-        neat.DefaultGenome,
-        neat.DefaultReproduction,
-        neat.DefaultSpeciesSet,
-        neat.DefaultStagnation,
-        str(path),
-    )
+    config = neat_config.load(path)
     config.genome_config.innovation_tracker = neat.InnovationTracker()
     return config
 

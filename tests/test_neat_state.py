@@ -8,7 +8,7 @@ import neat
 import numpy as np
 import pytest
 
-from evolve import store
+from evolve import neat_config, store
 from evolve.errors import RunFailure
 from evolve.neat_state import (
     FAILED_WHEN_ALL_FAIL,
@@ -97,13 +97,7 @@ def make_config(tmp_path, pop_size=30, reset=False, max_stagnation=4, species_el
             species_elitism=species_elitism,
         )
     )
-    return neat.Config(
-        neat.DefaultGenome,
-        neat.DefaultReproduction,
-        neat.DefaultSpeciesSet,
-        neat.DefaultStagnation,
-        str(path),
-    )
+    return neat_config.load(path)
 
 
 def xor_fitness(genome, config):

@@ -8,13 +8,12 @@ worker process makes its env once and reuses it (the kindest version of the base
 reward is 1 per step, so a generation's env steps are `EPISODES * sum(fitness)`.
 """
 
-import os
-import tempfile
 from typing import Any
 
 import gymnasium as gym
 import neat
 
+from evolve import neat_config
 from evolve.config import Config
 from evolve.envs import EnvInfo
 from evolve.evaluation import Setup
@@ -87,19 +86,8 @@ survival_threshold = 0.2
 
 
 def make_config(pop_size: int = 150) -> neat.Config:
-    """The neat-python config, written to a temporary file as neat-python wants it."""
-    with tempfile.NamedTemporaryFile("w", suffix=".ini", delete=False) as f:
-        f.write(CONFIG.format(pop_size=pop_size))
-    try:
-        return neat.Config(
-            neat.DefaultGenome,
-            neat.DefaultReproduction,
-            neat.DefaultSpeciesSet,
-            neat.DefaultStagnation,
-            f.name,
-        )
-    finally:
-        os.unlink(f.name)
+    """The neat-python config, parsed by neat-python itself."""
+    return neat_config.loads(CONFIG.format(pop_size=pop_size))
 
 
 _env: Any = None

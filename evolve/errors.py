@@ -5,6 +5,8 @@
 a disk that filled up): exit 1.
 """
 
+import traceback
+
 
 class UsageError(Exception):
     """Bad usage, bad configuration or a bad/missing run: exit code 2, one line on stderr."""
@@ -22,6 +24,11 @@ class EnvFault(RunFailure):
         self.env_id = env_id
         self.message = message
         self.traceback_text = traceback_text
+
+    @classmethod
+    def raised(cls, env_id: str, exc: Exception) -> "EnvFault":
+        """The fault for `exc`, raised by the env and being handled now (its traceback kept)."""
+        return cls(env_id, f"{type(exc).__name__}: {exc}", traceback.format_exc())
 
     def __str__(self) -> str:
         return f"environment {self.env_id} raised: {self.message}"

@@ -7,7 +7,8 @@ import pytest
 from helpers import setup_for
 
 from evolve import envs
-from evolve.envs.lockstep import CartPoleLockstep, SubEnvLoop, open_lockstep
+from evolve.envs.dynamics import CartPoleDynamics
+from evolve.envs.lockstep import SubEnvLoop, open_lockstep
 from evolve.errors import EnvFault
 from evolve.evaluation import Evaluator
 from evolve.evaluation.chunks import chunk_bounds
@@ -76,11 +77,11 @@ def test_lockstep_matches_reference_for_box_actions():
     assert np.array_equal(result.lengths, lengths)
 
 
-def test_open_lockstep_uses_the_vector_env_only_where_there_is_one():
-    cartpole, acrobot = envs.describe("CartPole-v1"), envs.describe("Acrobot-v1")
-    assert isinstance(open_lockstep(cartpole, 500, True), CartPoleLockstep)
+def test_open_lockstep_uses_evolves_dynamics_unless_told_not_to():
+    cartpole, lander = envs.describe("CartPole-v1"), envs.describe("LunarLander-v3")
+    assert isinstance(open_lockstep(cartpole, 500, True), CartPoleDynamics)
     assert isinstance(open_lockstep(cartpole, 500, False), SubEnvLoop)
-    assert isinstance(open_lockstep(acrobot, 500, True), SubEnvLoop)
+    assert isinstance(open_lockstep(lander, 500, True), SubEnvLoop)
 
 
 def test_finished_episodes_stop_costing_env_work():
@@ -98,31 +99,6 @@ def test_finished_episodes_stop_costing_env_work():
     episodes = play(MLPActor(setup.representation.layout, population(setup, 20)), lockstep, SEEDS)
     assert sum(stepped) == episodes.lengths.sum()
     assert stepped == sorted(stepped, reverse=True)
-
-
-@pytest.mark.parametrize("kwargs", [{}, {"sutton_barto_reward": True}])
-def test_cartpole_lockstep_is_bounded_as_it_claims(kwargs):
-    # `bounded` lets a rollout skip its NaN/inf checks: the most extreme action sequences (always
-    # one side, alternating, random) stay far inside float32 until every episode has ended.
-    info = envs.describe("CartPole-v1", kwargs)
-    lockstep = CartPoleLockstep(info, 500)
-    assert lockstep.bounded and not SubEnvLoop.bounded
-    rng = np.random.default_rng(0)
-    n = 400
-    obs = lockstep.reset(list(range(n)))
-    policies = np.arange(n) % 4  # 0: always left, 1: always right, 2: alternate, 3: random
-    step = 0
-    while len(obs):
-        actions = np.select(
-            [policies == 0, policies == 1, policies == 2],
-            [0, 1, step % 2],
-            rng.integers(0, 2, size=len(policies)),
-        )
-        obs, rewards, done = lockstep.step(actions.astype(np.int64))
-        assert np.isfinite(rewards).all() and np.abs(obs).max() < 100
-        lockstep.keep(~done)
-        policies, obs, step = policies[~done], obs[~done], step + 1
-    assert 0 < step <= 500
 
 
 def test_every_individual_meets_the_same_episodes():

@@ -21,6 +21,7 @@ def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, "En
     """
     from evolve import envs
     from evolve.algorithms import ALGORITHMS
+    from evolve.envs.dynamics import dynamics_for
 
     try:
         info = envs.describe(config.env.id, config.env.kwargs)
@@ -35,9 +36,9 @@ def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, "En
     if config.evaluation.workers == 0:
         config = config.replace("evaluation", workers=os.cpu_count() or 1)
     if config.evaluation.chunks_per_worker == 0:
-        # A lockstep step costs a fixed ~50 us of numpy calls whatever its size, so on a vector env
-        # one big chunk per worker is fastest; a loop of sub-envs balances uneven episodes better.
-        vectorized = config.evaluation.vector_env and info.has_cartpole_vector
+        # A lockstep step of evolve's own dynamics costs a fixed time of numpy calls whatever its
+        # size, so one big chunk per worker is fastest; a loop of sub-envs balances uneven episodes.
+        vectorized = config.evaluation.vector_env and dynamics_for(info)[0] is not None
         config = config.replace("evaluation", chunks_per_worker=1 if vectorized else 4)
     selected_only_problems(config, origins)
     config = ALGORITHMS[config.run.algorithm].resolve_config(config, info, origins)

@@ -11,6 +11,7 @@ from evolve.core.reporters import Reporter
 from evolve.core.session import Outcome, Session
 from evolve.core.signals import GracefulStop
 from evolve.envs import EnvInfo
+from evolve.envs.lockstep import stepping
 from evolve.errors import EnvFault, RunFailure, UsageError
 from evolve.evaluation import Evaluator, Setup
 
@@ -52,6 +53,7 @@ def execute(
             cfg.env.id,
             cfg.run.algorithm,
         )
+        logger.info("%s steps as %s", cfg.env.id, stepping(info, cfg.evaluation.vector_env))
         try:
             with open_evaluator(cfg, info) as evaluator:
                 if stop is not None:

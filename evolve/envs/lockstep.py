@@ -1,20 +1,17 @@
 """Many episodes stepped together: one call steps every live episode of a chunk.
 
-Two implementations share one small interface (`reset`, `step`, `keep`):
+Two kinds of implementation share one small interface (`reset`, `step`, `keep`):
 
-- `CartPoleLockstep` drives gymnasium's numpy `CartPoleVectorEnv`. Each slot starts from exactly the
-  state a single `CartPole` env reaches with `reset(seed=s)`, and finished slots are dropped from the
-  vector state, so finished episodes stop costing work and results equal single-env episodes.
-  Since no slot ever autoresets, the env's per-step costs that serve autoreset and its generic
-  action check are trimmed (see `_NoEmptyDraws`, `_SlotActions`): the dynamics are the env's own.
-- `SubEnvLoop` steps a list of single envs, for every env without a vector version: the envs
+- evolve's own dynamics for the classic-control envs (`evolve.envs.dynamics`): the whole state of
+  every slot in numpy arrays, stepped by one operation per term, bit-identical to gymnasium's
+  envs; finished slots are dropped from the state, so finished episodes stop costing work.
+- `SubEnvLoop` steps a list of single envs, for every other env: the envs
   inside gymnasium's `TimeLimit` and `OrderEnforcing`, whose work it does itself where they do
   nothing else (see `_direct_step`).
 
 Slots are addressed by position; `keep(mask)` drops slots, preserving the order of the others.
 """
 
-import traceback
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
@@ -24,6 +21,7 @@ from gymnasium.wrappers import OrderEnforcing, TimeLimit
 
 from evolve import envs
 from evolve.envs import EnvInfo
+from evolve.envs.dynamics import dynamics_for
 from evolve.errors import EnvFault
 
 Step = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -43,16 +41,15 @@ class Lockstep(Protocol):
         ...
 
     def step(self, actions: np.ndarray) -> Step:
-        """Step every live slot; returns observations, float64 rewards and done flags."""
+        """Step every live slot; returns observations, float64 rewards and done flags.
+
+        The arrays may be buffers of the lockstep, valid until its next call.
+        """
         ...
 
     def keep(self, mask: np.ndarray) -> None:
         """Keep only the live slots where `mask` is True."""
         ...
-
-
-def _fault(env_id: str, exc: Exception) -> EnvFault:
-    return EnvFault(env_id, f"{type(exc).__name__}: {exc}", traceback.format_exc())
 
 
 def _direct_step(env: gym.Env[Any, Any]) -> tuple[Callable[[Any], Any], int | None] | None:
@@ -129,7 +126,7 @@ class SubEnvLoop:
             self._elapsed = 0
             obs = [env.reset(seed=int(seed))[0] for env, seed in zip(live, seeds, strict=True)]
         except Exception as exc:
-            raise _fault(self._env_id, exc) from exc
+            raise EnvFault.raised(self._env_id, exc) from exc
         return np.asarray(obs, dtype=np.float32).reshape(n, -1)
 
     def step(self, actions: np.ndarray) -> Step:
@@ -145,7 +142,7 @@ class SubEnvLoop:
                 rewards.append(r)
                 done.append(terminated or truncated)
         except Exception as exc:
-            raise _fault(self._env_id, exc) from exc
+            raise EnvFault.raised(self._env_id, exc) from exc
         finished = np.array(done, dtype=bool)
         self._elapsed += 1
         if self._limit is not None and self._elapsed >= self._limit:
@@ -166,128 +163,21 @@ class SubEnvLoop:
             env.close()
 
 
-class _SlotActions(gym.spaces.Space[np.ndarray]):
-    """The live slots' action space, as far as `CartPoleVectorEnv.step`'s assertion goes.
-
-    `contains` accepts exactly the arrays `batch_space(Discrete(n, start), slots)` (a
-    `MultiDiscrete`) accepts, in two reductions instead of five numpy calls, and the space costs
-    nothing to build, which matters since every finished slot changes the batch size.
-    """
-
-    def __init__(self, slots: int, n: int, start: int) -> None:
-        super().__init__((slots,), np.int64)
-        self._low, self._high = start, start + n - 1
-
-    def contains(self, x: Any) -> bool:
-        """Whether `x` is an integer array of the batch's shape with every entry a valid action."""
-        if not isinstance(x, np.ndarray):
-            if not isinstance(x, Sequence):
-                return False
-            x = np.array(x)
-        return bool(
-            x.shape == self.shape
-            and np.can_cast(x.dtype, np.int64)
-            and (
-                x.size == 0
-                or (self._low <= np.minimum.reduce(x) and np.maximum.reduce(x) <= self._high)
-            )
-        )
-
-
-class _NoEmptyDraws:
-    """The vector env's generator, answering empty draws without calling it.
-
-    Every `CartPoleVectorEnv.step` draws the start states of the slots that finished on the
-    previous step, `uniform(size=(4, 0))` here since finished slots are dropped first; such an
-    empty draw consumes no randomness, and this answers it at once. Any other draw is the
-    generator's.
-    """
-
-    def __init__(self, generator: np.random.Generator) -> None:
-        self._generator = generator
-
-    def uniform(self, low: float = 0.0, high: float = 1.0, size: Any = None) -> Any:
-        """An empty float64 array for an empty `size`, else `Generator.uniform`."""
-        if isinstance(size, tuple) and 0 in size:
-            return np.empty(size)
-        return self._generator.uniform(low, high, size)
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._generator, name)
-
-
-class CartPoleLockstep:
-    """gymnasium's `CartPoleVectorEnv`, seeded per slot, with finished slots compacted away.
-
-    Bounded: the dynamics' constants are fixed and every episode ends within a few steps of the
-    state leaving its box, so no observation or reward can be NaN or inf.
-    """
-
-    bounded = True
-
-    def __init__(self, info: EnvInfo, max_episode_steps: int):
-        self._env_id = info.id
-        self._single: Any = gym.make(info.id, disable_env_checker=True, **info.kwargs).unwrapped
-        vec = gym.make_vec(
-            info.id,
-            num_envs=1,
-            vectorization_mode="vector_entry_point",
-            max_episode_steps=max_episode_steps,
-            **info.kwargs,
-        )
-        unwrapped: Any = vec.unwrapped
-        unwrapped.reset(seed=0)
-        unwrapped.np_random = _NoEmptyDraws(unwrapped.np_random)
-        single = unwrapped.single_action_space
-        self._n_actions, self._first_action = int(single.n), int(single.start)
-        self._vec: Any = unwrapped
-
-    def _start_state(self, seed: int) -> np.ndarray:
-        """The state a single CartPole env is in after `reset(seed=seed)`."""
-        self._single.reset(seed=seed)
-        return np.array(self._single.state, dtype=np.float64)
-
-    def _resize(self, state: np.ndarray, steps: np.ndarray) -> None:
-        vec = self._vec
-        vec.state = np.ascontiguousarray(state)
-        vec.steps = steps
-        vec.num_envs = state.shape[1]
-        n = vec.num_envs
-        vec.prev_done = np.zeros(n, dtype=np.bool_)
-        vec.action_space = _SlotActions(n, self._n_actions, self._first_action)
-
-    def reset(self, seeds: Sequence[int]) -> np.ndarray:
-        """Set each slot to the start state of its seed."""
-        try:
-            starts = {int(s): self._start_state(int(s)) for s in set(seeds)}
-            state = np.stack([starts[int(s)] for s in seeds], axis=1)
-        except Exception as exc:
-            raise _fault(self._env_id, exc) from exc
-        self._resize(state, np.zeros(len(seeds), dtype=np.int32))
-        return state.T.astype(np.float32)
-
-    def step(self, actions: np.ndarray) -> Step:
-        """One vectorised step of every live slot."""
-        try:
-            obs, rewards, terminated, truncated, _ = self._vec.step(actions)
-        except Exception as exc:
-            raise _fault(self._env_id, exc) from exc
-        return obs, rewards.astype(np.float64), terminated | truncated
-
-    def keep(self, mask: np.ndarray) -> None:
-        """Remove finished slots from the vector state."""
-        self._resize(self._vec.state.compress(mask, axis=1), self._vec.steps[mask])
-
-    def close(self) -> None:
-        """Close both envs."""
-        self._single.close()
-        self._vec.close()
+def stepping(info: EnvInfo, use_vector_env: bool) -> str:
+    """How `open_lockstep` steps this env, in words, with the reason where it falls back."""
+    dynamics, why_not = dynamics_for(info)
+    if dynamics is None:
+        return "a loop of sub-envs" + (f" ({why_not})" if why_not else "")
+    if not use_vector_env:
+        return "a loop of sub-envs (evaluation.vector_env = false)"
+    return "evolve's own lockstep dynamics"
 
 
 def open_lockstep(info: EnvInfo, max_episode_steps: int, use_vector_env: bool) -> Lockstep:
-    """The fastest lockstep implementation for this env."""
-    if use_vector_env and info.has_cartpole_vector:
-        return CartPoleLockstep(info, max_episode_steps)
+    """The fastest lockstep implementation for this env: its own dynamics, or a loop of sub-envs."""
+    dynamics, _ = dynamics_for(info)
+    if use_vector_env and dynamics is not None:
+        return dynamics(info, max_episode_steps)
     discrete = isinstance(info.action_space, gym.spaces.Discrete)
     return SubEnvLoop(
         lambda: envs.make(info, max_episode_steps), info.id, discrete, reuse=info.reusable

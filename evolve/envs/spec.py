@@ -14,8 +14,6 @@ import numpy as np
 
 from evolve.errors import UsageError
 
-CARTPOLE_VECTOR_ENTRY = "gymnasium.envs.classic_control.cartpole:CartPoleVectorEnv"
-
 HISTORY_DEPENDENT = frozenset({"gymnasium.envs.box2d.bipedal_walker:BipedalWalker"})
 """Entry points of envs whose episodes depend on what the same instance played before (the
 BipedalWalker keeps its Box2D world across `reset`, and an episode from `reset(seed=s)` differs
@@ -42,12 +40,6 @@ class EnvInfo:
     def reusable(self) -> bool:
         """Whether an instance gives the same episode for a seed whatever it played before."""
         return str(gym.spec(registry_id(self.id)).entry_point) not in HISTORY_DEPENDENT
-
-    @property
-    def has_cartpole_vector(self) -> bool:
-        """Whether gymnasium's numpy `CartPoleVectorEnv` implements this env."""
-        entry = gym.spec(registry_id(self.id)).vector_entry_point
-        return entry == CARTPOLE_VECTOR_ENTRY
 
 
 _LOG = logging.getLogger(__name__)

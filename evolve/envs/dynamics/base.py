@@ -1,0 +1,96 @@
+"""The part every env's own dynamics shares: start states, the time limit, dropping slots.
+
+An env's dynamics hold the state of every live slot as a `(k, n)` array (one row per state
+variable, one column per slot) and advance all slots with one numpy operation per term of the
+env's equations. Each slot starts from exactly the state gymnasium's own env reaches with
+`reset(seed=s)` (it is read off an instance of that env), and every operation is the one the
+env's `step` applies to its scalars, in the same order and at the same precision, so that states,
+observations and rewards are bit-identical to gymnasium's, step by step (`tests/test_dynamics.py`).
+
+Two things differ between numpy scalars and arrays and are followed on purpose:
+- `x ** 2` on a numpy scalar calls the C library's `pow`, which is not always the correctly
+  rounded `x * x` that `array ** 2` computes (about 1 value in 1,400 differs in the last bit);
+  `pow2` calls `pow` element by element instead.
+- Python floats that come out of `math` functions, `min`/`max` or `if` assignments meet numpy
+  values as "weak" scalars (NEP 50): cast to the numpy value's dtype first. Each env's module says
+  where that happens.
+"""
+
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+from evolve.envs.spec import EnvInfo
+from evolve.errors import EnvFault
+
+Step = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+def pow2(x: np.ndarray) -> np.ndarray:
+    """`x ** 2` as a numpy scalar of x's dtype computes it: `pow(x, 2)` for each element.
+
+    An exponent array keeps numpy from replacing `pow` by its `square` fast path.
+    """
+    return np.power(x, np.full_like(x, 2))
+
+
+class Dynamics:
+    """Episodes of one env, all stepped together by evolve's own arithmetic.
+
+    Subclasses name the gymnasium env they reproduce (`ENTRY_POINT`) and the keyword arguments
+    whose effect they follow (`PARAMETERS`), read their constants off the unwrapped env in
+    `configure`, and implement `advance`. All live slots have played the same number of steps
+    (every `reset` starts them all, every `step` steps them all), so the time limit is one count.
+
+    Bounded: for finite actions every state stays finite, so a rollout need not check the values.
+    """
+
+    ENTRY_POINT: ClassVar[str]
+    PARAMETERS: ClassVar[frozenset[str]] = frozenset()
+    bounded = True
+
+    def __init__(self, info: EnvInfo, max_episode_steps: int) -> None:
+        self._env_id = info.id
+        self._limit = max_episode_steps
+        self._elapsed = 0
+        self._env: Any = gym.make(info.id, disable_env_checker=True, **info.kwargs).unwrapped
+        self.state = np.empty((0, 0))
+        self.configure(self._env)
+
+    def configure(self, env: Any) -> None:
+        """Take the constants of the dynamics from the unwrapped gymnasium env."""
+
+    def advance(self, actions: np.ndarray) -> Step:
+        """Step `self.state`; returns float32 observations, float64 rewards, terminations."""
+        raise NotImplementedError
+
+    def reset(self, seeds: Sequence[int]) -> np.ndarray:
+        """Start each slot where gymnasium's env starts for its seed; their observations."""
+        try:
+            starts = {}
+            for seed in set(seeds):
+                obs, _ = self._env.reset(seed=int(seed))
+                starts[seed] = (np.array(self._env.state), np.asarray(obs, dtype=np.float32))
+        except Exception as exc:
+            raise EnvFault.raised(self._env_id, exc) from exc
+        self.state = np.stack([starts[s][0] for s in seeds], axis=1)
+        self._elapsed = 0
+        return np.stack([starts[s][1] for s in seeds]).reshape(len(seeds), -1)
+
+    def step(self, actions: np.ndarray) -> Step:
+        """Step every live slot; episodes at the time limit are done (truncated)."""
+        obs, rewards, done = self.advance(actions)
+        self._elapsed += 1
+        if self._elapsed >= self._limit:
+            done = np.ones_like(done)
+        return obs, rewards, done
+
+    def keep(self, mask: np.ndarray) -> None:
+        """Keep only the slots where `mask` is True."""
+        self.state = self.state.compress(mask, axis=1)
+
+    def close(self) -> None:
+        """Close the env the start states come from."""
+        self._env.close()

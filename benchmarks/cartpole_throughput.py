@@ -1,4 +1,4 @@
-"""CartPole-v1 evaluation throughput: evolve against neat-python, a naive loop and the bare env.
+"""CartPole-v1 evaluation throughput: evolve against neat-python, a naive loop and its own limit.
 
 All on this machine, in this one invocation, population 150 x 5 episodes on 2 worker processes:
 
@@ -11,12 +11,18 @@ All on this machine, in this one invocation, population 150 x 5 episodes on 2 wo
   episodes per genome; its generation 0 and its population after `--generations` generations.
 - naive: evolve's two populations again, one `gym.make` env and a per-step numpy forward pass per
   individual, mapped over a `multiprocessing.Pool(2)`.
-- bare: gymnasium's `CartPoleVectorEnv` alone, random actions, at the same number of envs
-  (population x episodes = 750): 750 envs in one process (1 core), and 2 processes of 375 (2 cores).
+- limit: the same lockstep dynamics evolve steps (`evolve.envs.dynamics`) with random actions
+  and nothing else (no policy, no rollout), every slot live, at the same number of episodes
+  (population x episodes = 750): 750 in one process (1 core), and 2 processes of 375 (2 cores).
+  What an evaluation would reach if the policy and the bookkeeping cost nothing.
+- end to end: a whole `evolve run` of the preset for `--generations` generations (target inf, so
+  that it runs them all) on 2 workers, with its held-out evaluations, history, champion and
+  checkpoints, start to exit, against the evaluation-only rate of the same generations (the same
+  GA from the same seed, only its `evaluate` calls timed): the framework's cost in a real run.
 
-Only evaluation is timed (the algorithms' own work between generations is not). Every measurement
-is repeated `--repeats` times, interleaved; the table gives the best repeat of each (see
-`support.measure`), and the last line the target ratios from the medians.
+Only evaluation is timed (the algorithms' own work between generations is not), but for the end
+to end row. Every measurement is repeated `--repeats` times, interleaved; the table gives the
+median repeat of each, and the last line the ratios from the best repeats.
 
     python benchmarks/cartpole_throughput.py            # 20 generations, 9 repeats (~1 min)
     python benchmarks/cartpole_throughput.py --smoke    # tiny, for CI
@@ -26,8 +32,10 @@ is repeated `--repeats` times, interleaved; the table gives the best repeat of e
 import argparse
 import contextlib
 import functools
+import math
 import multiprocessing
 import random
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -50,8 +58,9 @@ from support.measure import (
     worker_setup,
 )
 
-from evolve import api
+from evolve import api, envs
 from evolve.core import seeding
+from evolve.envs.lockstep import open_lockstep
 
 # --- the naive baseline: one individual at a time, one step at a time -------------------------
 
@@ -95,36 +104,32 @@ def _naive_task(args: tuple[np.ndarray, list[int]]) -> tuple[float, int]:
     return _naive_individual(*args)
 
 
-# --- the bare vector env ------------------------------------------------------------------------
+# --- the limit: evolve's CartPole dynamics alone -------------------------------------------------
 
-_bare: Any = None
-_bare_actions: list[np.ndarray] = []
+_limit: Any = None
+_limit_actions: list[np.ndarray] = []
 
 
-def _bare_init(n_envs: int, max_steps: int) -> None:
-    global _bare, _bare_actions
-    _bare = gym.make_vec(
-        "CartPole-v1",
-        num_envs=n_envs,
-        vectorization_mode="vector_entry_point",
-        max_episode_steps=max_steps,
-    ).unwrapped
-    _bare.reset(seed=0)
+def _limit_init(n_envs: int, max_steps: int) -> None:
+    global _limit, _limit_actions
+    _limit = open_lockstep(envs.describe("CartPole-v1"), max_steps, use_vector_env=True)
     rng = np.random.default_rng(0)
-    _bare_actions = [rng.integers(0, 2, size=n_envs) for _ in range(64)]
+    _limit_actions = [rng.integers(0, 2, size=n_envs) for _ in range(64)]
 
 
-def _bare_steps(steps: int) -> float:
-    """Step the bare vector env `steps` times; returns the seconds it took."""
+def _limit_steps(steps: int) -> float:
+    """Step every slot `steps` times with random actions, none dropped; the seconds it took."""
+    n = len(_limit_actions[0])
     start = time.perf_counter()
-    step, actions = _bare.step, _bare_actions
+    _limit.reset(list(range(n)))
+    step, actions = _limit.step, _limit_actions
     for t in range(steps):
         step(actions[t % 64])
     return time.perf_counter() - start
 
 
-def _bare_pool_task(steps: int) -> float:
-    return _bare_steps(steps)
+def _limit_pool_task(steps: int) -> float:
+    return _limit_steps(steps)
 
 
 # --- measurements -------------------------------------------------------------------------------
@@ -137,12 +142,12 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--generations", type=int, default=20, help="of learning, to steady state")
     parser.add_argument("--repeats", type=int, default=9)
-    parser.add_argument("--bare-steps", type=int, default=2000, help="steps per bare-env timing")
+    parser.add_argument("--limit-steps", type=int, default=500, help="steps per limit timing")
     add_evolve_arguments(parser)
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
     args = parser.parse_args()
     if args.smoke:
-        args.pop_size, args.generations, args.repeats, args.bare_steps = 10, 1, 1, 20
+        args.pop_size, args.generations, args.repeats, args.limit_steps = 10, 1, 1, 20
     workers, episodes = args.workers, args.episodes
     n_envs = args.pop_size * episodes
 
@@ -160,7 +165,7 @@ def main() -> None:
 
     ctx = multiprocessing.get_context("fork")
     naive_pool = ctx.Pool(workers, _naive_init, (layout.sizes, max_steps))
-    bare_pool = ctx.Pool(workers, _bare_init, (n_envs // workers, max_steps))
+    limit_pool = ctx.Pool(workers, _limit_init, (n_envs // workers, max_steps))
     chunkings = list(dict.fromkeys([cfg.evaluation.chunks_per_worker, *args.chunks]))
     load_before = load()
     with contextlib.ExitStack() as stack:
@@ -202,17 +207,38 @@ def main() -> None:
             out = naive_pool.map(_naive_task, [(p, seeds) for p in params])
             return sum(s for _, s in out) / (time.perf_counter() - start), sum(s for _, s in out)
 
-        def bare_one_core() -> tuple[float, int]:
-            seconds = _bare_steps(args.bare_steps)
-            return n_envs * args.bare_steps / seconds, n_envs * args.bare_steps
+        def limit_one_core() -> tuple[float, int]:
+            seconds = _limit_steps(args.limit_steps)
+            return n_envs * args.limit_steps / seconds, n_envs * args.limit_steps
 
-        def bare_cores() -> tuple[float, int]:
+        def limit_cores() -> tuple[float, int]:
             start = time.perf_counter()
-            bare_pool.map(_bare_pool_task, [args.bare_steps] * workers, chunksize=1)
-            steps = (n_envs // workers) * workers * args.bare_steps
+            limit_pool.map(_limit_pool_task, [args.limit_steps] * workers, chunksize=1)
+            steps = (n_envs // workers) * workers * args.limit_steps
             return steps / (time.perf_counter() - start), steps
 
-        _bare_init(n_envs, max_steps)
+        def evaluation_only() -> tuple[float, int]:
+            ga, seconds, steps = api.new_algorithm(cfg, evaluator), 0.0, 0
+            for generation in range(args.generations):
+                seeds = seeding.training_episode_seeds(cfg.run.seed, generation, episodes)
+                start = time.perf_counter()
+                result = evaluator.evaluate(ga.ask(), seeds)
+                seconds += time.perf_counter() - start
+                steps += result.env_steps
+                ga.tell(result.fitness)
+            return steps / seconds, steps
+
+        def end_to_end() -> tuple[float, int]:
+            with tempfile.TemporaryDirectory() as directory:
+                start = time.perf_counter()
+                outcome = api.run(run_cfg, directory=directory).outcome
+                if outcome is None:
+                    raise RuntimeError("the run has no outcome")
+                return outcome.env_steps / (time.perf_counter() - start), outcome.env_steps
+
+        run_cfg = cfg.replace("run", generations=args.generations, target=math.inf)
+        run_cfg = run_cfg.replace("evaluation", workers=workers)
+        _limit_init(n_envs, max_steps)
         measures: dict[str, Callable[[], tuple[float, int]]] = {}
         for c in chunkings:
             measures[f"evolve {c} steady"] = functools.partial(
@@ -226,10 +252,12 @@ def main() -> None:
             "neat gen0": lambda: neat_rate(neat_gen0),
             "naive steady": lambda: naive_rate(evolve_steady, steady_seeds),
             "naive gen0": lambda: naive_rate(evolve_gen0, gen0_seeds),
-            "bare 1": bare_one_core,
-            "bare 2": bare_cores,
+            "limit 1": limit_one_core,
+            "limit 2": limit_cores,
+            "evaluation only": evaluation_only,
+            "end to end": end_to_end,
         }
-        bare_cores()  # start the bare pool's workers
+        limit_cores()  # start the limit pool's workers
         rates: dict[str, list[float]] = {name: [] for name in measures}
         steps: dict[str, int] = {}
         for _ in range(args.repeats):
@@ -237,14 +265,14 @@ def main() -> None:
                 value, steps[name] = measure()
                 rates[name].append(value)
     naive_pool.terminate()
-    bare_pool.terminate()
-    r = {name: best(values) for name, values in rates.items()}
-    m = {name: median(values) for name, values in rates.items()}
+    limit_pool.terminate()
+    r = {name: median(values) for name, values in rates.items()}
+    b = {name: best(values) for name, values in rates.items()}
 
     print(
         f"CartPole-v1 evaluation, population {args.pop_size} x {episodes} episodes, "
         f"{workers} workers; steady state after {args.generations} generations; "
-        f"env steps/s, best of {args.repeats} (interleaved)"
+        f"env steps/s, median of {args.repeats} (interleaved)"
     )
     print(f"{machine()}; {load_before} before, {load()} after")
 
@@ -277,12 +305,30 @@ def main() -> None:
             rate(r["naive gen0"]),
             "",
         ],
-        [f"bare CartPoleVectorEnv, {n_envs} envs, 1 core", rate(r["bare 1"]), "", ""],
+        [f"limit: the dynamics alone, {n_envs} episodes, 1 core", rate(r["limit 1"]), "", ""],
         [
-            f"bare CartPoleVectorEnv, {workers} x {n_envs // workers} envs, {workers} cores",
-            rate(r["bare 2"]),
+            f"limit: the dynamics alone, {workers} x {n_envs // workers} episodes, {workers} cores",
+            rate(r["limit 2"]),
             "",
             "",
+        ],
+        [
+            f"evolve run, {args.generations} generations, start to exit",
+            rate(r["end to end"]),
+            "",
+            "",
+        ],
+        [
+            f"the same {args.generations} generations, evaluation only",
+            rate(r["evaluation only"]),
+            "",
+            "",
+        ],
+        [
+            "evolve run / evaluation only",
+            ratio("end to end", "evaluation only", True),
+            "",
+            goal("end to end", "evaluation only", 0.8, True),
         ],
     ]
     for c in chunkings:
@@ -295,10 +341,10 @@ def main() -> None:
                 f"{goal(e_steady, 'neat steady', 50)}; gen 0 {goal(e_gen0, 'neat gen0', 10)}",
             ],
             [
-                f"chunks_per_worker={c}: evolve / bare env, {workers} cores",
-                ratio(e_steady, "bare 2", True),
+                f"chunks_per_worker={c}: evolve / the limit, {workers} cores",
+                ratio(e_steady, "limit 2", True),
                 "",
-                goal(e_steady, "bare 2", 0.6, True),
+                "",
             ],
             [
                 f"chunks_per_worker={c}: evolve / naive loop",
@@ -319,10 +365,11 @@ def main() -> None:
     print(table(["env steps/s", "steady state", "generation 0", "target"], rows))
     c = chunkings[0]
     print(
-        f"from the medians instead, chunks_per_worker={c}: steady state "
-        f"{m[f'evolve {c} steady'] / m['neat steady']:.1f}x neat-python and "
-        f"{m[f'evolve {c} steady'] / m['bare 2']:.0%} of the bare env; generation 0 "
-        f"{m[f'evolve {c} gen0'] / m['neat gen0']:.1f}x"
+        f"from the best repeats instead, chunks_per_worker={c}: steady state "
+        f"{b[f'evolve {c} steady'] / b['neat steady']:.1f}x neat-python and "
+        f"{b[f'evolve {c} steady'] / b['limit 2']:.0%} of the limit; generation 0 "
+        f"{b[f'evolve {c} gen0'] / b['neat gen0']:.1f}x; a run "
+        f"{b['end to end'] / b['evaluation only']:.0%} of evaluation only"
     )
 
 

@@ -9,7 +9,7 @@ same 5 episode seeds:
   per step, in 2 processes;
 - evolve: the genomes compiled (`evolve.algorithms.neat.genome.compile_genome`, in this process,
   timed) and played in lockstep by evolve's process pool with 2 workers (`NEATActor`,
-  `rollout.play`, the numpy `CartPoleVectorEnv` through `lockstep.open_lockstep`), arg-max of the
+  `rollout.play`, evolve's CartPole dynamics through `lockstep.open_lockstep`), arg-max of the
   2 outputs as in `eval_genome` (a `run.algorithm=neat` config: `neat_cartpole.evolve_assignments`).
 
 Evolve is measured with the configured `evaluation.chunks_per_worker` and with each of `--chunks`

@@ -1,7 +1,8 @@
 """Throughput where the env has no vector version: evolve's process pool against the raw env.
 
-For Acrobot-v1, LunarLander-v3 and BipedalWalker-v3 (Box2D), HalfCheetah-v5 and Hopper-v5
-(MuJoCo), measured side by side in this one run, interleaved, `--repeats` times:
+For LunarLander-v3 and BipedalWalker-v3 (Box2D), HalfCheetah-v5 and Hopper-v5 (MuJoCo; the
+classic-control envs step in lockstep instead, `classic_lockstep.py`), measured side by side in
+this one run, interleaved, `--repeats` times:
 
 - raw: the env's own step rate: one `evolve.envs.make` env per process (the `gymnasium.make`,
   time limit included, that evolve's `SubEnvLoop` steps) replaying evolve's own episodes from
@@ -72,7 +73,6 @@ class Workload:
 
 
 WORKLOADS = (
-    Workload("Acrobot-v1", "acrobot", (50, 3)),
     Workload("LunarLander-v3", None, (100, 3), "Box2D", "box2d"),
     Workload("BipedalWalker-v3", None, (20, 1), "Box2D", "box2d"),
     Workload("HalfCheetah-v5", "halfcheetah", None, "mujoco", "mujoco"),

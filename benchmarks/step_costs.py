@@ -2,7 +2,7 @@
 
 One worker's share of each benchmark workload (half of 150 x 5 episodes, in this process, no
 pool) is played with `rollout.play`, timing every `lockstep.step` (gymnasium's
-`CartPoleVectorEnv.step` and evolve's trim of it) and every `actor.act` (forward pass, head,
+evolve's own CartPole dynamics) and every `actor.act` (forward pass, head,
 finiteness flags); the rest is the rollout's bookkeeping. Workloads:
 
 - GA steady state: the CartPole preset's GA population after `--generations` generations;

@@ -26,13 +26,16 @@ VARIANTS = [
     ("Pendulum-v1", {"g": 9.81}, 120),
     ("Pendulum-v1", {"g": 3}, 50),
 ]
-ACTION_STYLES = ["random", "extreme", "constant", "alternate"]
+ACTION_STYLES = ["random", "extreme", "constant", "alternate", "swing"]
 
 
-def actions_for(space, style, n, step, rng):
-    """One action per slot: random, at and beyond the bounds, held, or switching every step."""
+def actions_for(space, style, n, step, rng, obs):
+    """One action per slot: random, at and beyond the bounds, held, switching every step, or
+    pushing along the last observation's velocity (which gets the mountain cars to the goal)."""
+    swing = obs[:, -1] >= 0
     if isinstance(space, gym.spaces.Discrete):
         choices = {
+            "swing": np.where(swing, space.n - 1, 0),
             "random": rng.integers(0, space.n, size=n),
             "extreme": np.where(rng.random(n) < 0.5, 0, space.n - 1),
             "constant": np.arange(n) % space.n,
@@ -42,6 +45,7 @@ def actions_for(space, style, n, step, rng):
     low, high = float(space.low[0]), float(space.high[0])
     width = high - low
     choices = {
+        "swing": np.where(swing, high, low) * rng.uniform(0.5, 1.5, size=n),
         "random": rng.uniform(low - width, high + width, size=n),
         "extreme": rng.choice([low, high, 2 * low, 2 * high, 1e30, -1e30, 0.0, -0.0], size=n),
         "constant": np.linspace(low - 0.1, high + 0.1, n),
@@ -69,9 +73,9 @@ def test_dynamics_are_bit_identical_to_gymnasium(env_id, kwargs, limit, style):
     assert obs.dtype == np.float32 and np.array_equal(bits(obs), bits(starts))
     live = np.arange(n)
     rng = np.random.default_rng(len(env_id) + limit)
-    step = 0
+    step = terminations = 0
     while live.size:
-        actions = actions_for(info.action_space, style, live.size, step, rng)
+        actions = actions_for(info.action_space, style, live.size, step, rng, obs)
         obs, rewards, done = ours.step(actions)
         step += 1
         expected = [
@@ -83,9 +87,12 @@ def test_dynamics_are_bit_identical_to_gymnasium(env_id, kwargs, limit, style):
         assert done.tolist() == [e[2] or e[3] for e in expected], f"step {step}"
         states = [np.asarray(theirs[i].unwrapped.state, dtype=np.float64) for i in live]
         assert np.array_equal(bits(ours.state.T), bits(states)), f"step {step}"
+        terminations += sum(e[2] for e in expected)
         ours.keep(~done)
-        live = live[~done]
+        live, obs = live[~done], obs[~done]
     assert step <= limit
+    if style == "swing" and "MountainCar" in env_id:
+        assert terminations > n // 2  # the goal's branches were taken
 
 
 def test_pow2_is_the_scalar_power_not_the_square():
@@ -106,9 +113,8 @@ def test_every_dynamics_is_bounded_under_extreme_actions(entry_point):
     obs = ours.reset(list(range(200)))
     step = 0
     while len(obs):
-        actions = actions_for(
-            info.action_space, ["extreme", "alternate"][step // 50 % 2], len(obs), step, rng
-        )
+        style = ["extreme", "alternate"][step // 50 % 2]
+        actions = actions_for(info.action_space, style, len(obs), step, rng, obs)
         obs, rewards, done = ours.step(actions)
         assert np.isfinite(obs).all() and np.isfinite(rewards).all()
         ours.keep(~done)

@@ -98,9 +98,12 @@ class EvaluationSection:
     )
     workers: int = setting(0, low=0, doc="worker processes (0: one per core)")
     chunks_per_worker: int = setting(
-        0, low=0, doc="chunks per worker and generation (0: 1 on a vector env, else 4)"
+        0, low=0, doc="chunks per worker and generation (0: 1 on evolve's own dynamics, else 4)"
     )
-    vector_env: bool = setting(True, doc="use gymnasium's numpy vector env where the env has one")
+    vector_env: bool = setting(
+        True,
+        doc="step classic-control envs with evolve's own lockstep dynamics (false: a loop of envs)",
+    )
     chunk_timeout: float = setting(
         0.0, low=0.0, doc="seconds before a chunk's worker counts as hung (0: from episode length)"
     )

@@ -51,28 +51,48 @@ class ContinuousMountainCarDynamics(Dynamics):
         self._env_constants = env
 
     def advance(self, actions: np.ndarray) -> Step:
-        """Apply each slot's force (its float32 action, bounded), then move; reward at the goal."""
+        """Apply each slot's force (its float32 action, bounded), then move; reward at the goal.
+
+        The branches of the env's `if`s that are rare (an action outside its bounds, the goal)
+        are computed only when some slot takes them.
+        """
         e = self._env_constants
         action = actions[:, 0]
         position, velocity = self.state  # float64 on the first step, float32 after
         precision = self.state.dtype.type
-        replaced = (action < e.min_action) | (action > e.max_action)
         slope = 0.0025 * np.cos((3 * position).astype(np.float64))
-        kept_force = action * e.power - slope.astype(np.float32)  # float32 arithmetic
-        bound_force = np.clip(action, e.min_action, e.max_action).astype(np.float64) * e.power
-        change = np.where(replaced, bound_force - slope, kept_force)  # the env's `velocity +=`
-        velocity = velocity + change.astype(precision)
-        fast, slow = velocity > e.max_speed, velocity < -e.max_speed
-        velocity = np.where(
-            fast, precision(e.max_speed), np.where(slow, -precision(e.max_speed), velocity)
-        )
-        position = position + velocity
-        position = np.where(position > e.max_position, precision(e.max_position), position)
-        position = np.where(position < e.min_position, precision(e.min_position), position)
+        change = action * e.power - slope.astype(np.float32)  # float32 arithmetic
+        replaced = (action < e.min_action) | (action > e.max_action)
+        if replaced.any():  # force = the bound, a Python float: float64 arithmetic
+            bound_force = np.clip(action, e.min_action, e.max_action).astype(np.float64)
+            change = np.where(replaced, bound_force * e.power - slope, change)
+        unbounded = velocity + change.astype(precision)  # the env's `velocity +=`
+        # Clipping to the bound cast to the state's precision, as the bound meets it.
+        velocity = np.clip(unbounded, -e.max_speed, e.max_speed)
+        position = np.clip(position + velocity, e.min_position, e.max_position)
         stopped = (position == e.min_position) & (velocity < 0)
-        velocity = np.where(stopped, precision(0), velocity)
-        # The goal velocity meets replaced velocities as the env's Python floats.
-        reached_speed = np.where(
+        if stopped.any():
+            velocity[stopped] = 0
+        terminated = position >= e.goal_position
+        if terminated.any():
+            terminated &= self._reached_speed(unbounded, velocity, stopped)
+        rewards = np.subtract(0.0, pow2(action.astype(np.float64)) * 0.1)  # 0 - a**2 * 0.1
+        if terminated.any():
+            rewards = np.where(terminated, 100.0 - pow2(action.astype(np.float64)) * 0.1, rewards)
+        self.state = np.stack((position, velocity), dtype=np.float32)
+        return self.state.T, rewards, terminated
+
+    def _reached_speed(
+        self, unbounded: np.ndarray, velocity: np.ndarray, stopped: np.ndarray
+    ) -> np.ndarray:
+        """`velocity >= goal_velocity` for each slot.
+
+        Where the env clipped or stopped the velocity, it is a Python float and compares in
+        float64.
+        """
+        e = self._env_constants
+        fast, slow = unbounded > e.max_speed, unbounded < -e.max_speed
+        return np.where(
             stopped,
             0 >= e.goal_velocity,
             np.where(
@@ -81,7 +101,3 @@ class ContinuousMountainCarDynamics(Dynamics):
                 np.where(slow, -e.max_speed >= e.goal_velocity, velocity >= e.goal_velocity),
             ),
         )
-        terminated = (position >= e.goal_position) & reached_speed
-        rewards = np.where(terminated, 100.0, 0.0) - pow2(action.astype(np.float64)) * 0.1
-        self.state = np.stack((position, velocity)).astype(np.float32)
-        return self.state.T.copy(), rewards, terminated

@@ -28,12 +28,18 @@ from evolve.errors import EnvFault
 Step = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
-def pow2(x: np.ndarray) -> np.ndarray:
-    """`x ** 2` as a numpy scalar of x's dtype computes it: `pow(x, 2)` for each element.
+_TWOS: dict[np.dtype[Any], np.ndarray] = {}
 
-    An exponent array keeps numpy from replacing `pow` by its `square` fast path.
+
+def pow2(x: np.ndarray) -> np.ndarray:
+    """`x ** 2` as a numpy scalar of x's dtype computes it: `pow(x, 2)` for each element of `x`.
+
+    An exponent array (kept, per dtype) keeps numpy from replacing `pow` by its `square` fast path.
     """
-    return np.power(x, np.full_like(x, 2))
+    twos = _TWOS.get(x.dtype)
+    if twos is None or twos.size < x.size:
+        twos = _TWOS[x.dtype] = np.full(max(x.size, 1024), 2, dtype=x.dtype)
+    return np.power(x, twos[: x.size])
 
 
 class Dynamics:

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from evolve.envs.dynamics.base import Dynamics, Step, pow2
+from evolve.envs.dynamics.base import Dynamics, Step
 
 
 class MountainCarDynamics(Dynamics):
@@ -32,8 +32,8 @@ class MountainCarDynamics(Dynamics):
         e = self._env_constants
         position, velocity = self.state
         velocity = velocity + ((actions - 1) * e.force + np.cos(3 * position) * (-e.gravity))
-        velocity = np.clip(velocity, -e.max_speed, e.max_speed)
-        position = np.clip(position + velocity, e.min_position, e.max_position)
+        velocity = np.minimum(np.maximum(velocity, -e.max_speed), e.max_speed)
+        position = np.minimum(np.maximum(position + velocity, e.min_position), e.max_position)
         velocity[(position == e.min_position) & (velocity < 0)] = 0
         terminated = (position >= e.goal_position) & (velocity >= e.goal_velocity)
         self.state = np.stack((position, velocity))
@@ -60,30 +60,38 @@ class ContinuousMountainCarDynamics(Dynamics):
         action = actions[:, 0]
         position, velocity = self.state  # float64 on the first step, float32 after
         precision = self.state.dtype.type
-        slope = 0.0025 * np.cos((3 * position).astype(np.float64))
-        change = action * e.power - slope.astype(np.float32)  # float32 arithmetic
-        replaced = (action < e.min_action) | (action > e.max_action)
-        if replaced.any():  # force = the bound, a Python float: float64 arithmetic
+        slope = 0.0025 * np.cos(3 * position, dtype=np.float64)  # math.cos of the value
+        change = np.subtract(action * e.power, slope, dtype=np.float32)  # float32 arithmetic
+        if action.min() < e.min_action or action.max() > e.max_action:
+            # There the force is the bound, a Python float, and the arithmetic float64.
+            replaced = (action < e.min_action) | (action > e.max_action)
             bound_force = np.clip(action, e.min_action, e.max_action).astype(np.float64)
             change = np.where(replaced, bound_force * e.power - slope, change)
-        unbounded = velocity + change.astype(precision)  # the env's `velocity +=`
+        unbounded = velocity + change.astype(precision, copy=False)  # the env's `velocity +=`
         # Clipping to the bound cast to the state's precision, as the bound meets it.
-        velocity = np.clip(unbounded, -e.max_speed, e.max_speed)
-        position = np.clip(position + velocity, e.min_position, e.max_position)
-        stopped = (position == e.min_position) & (velocity < 0)
-        if stopped.any():
+        velocity = np.minimum(np.maximum(unbounded, -e.max_speed), e.max_speed)
+        position = np.minimum(np.maximum(position + velocity, e.min_position), e.max_position)
+        stopped = None
+        if position.min() == e.min_position:
+            stopped = (position == e.min_position) & (velocity < 0)
             velocity[stopped] = 0
-        terminated = position >= e.goal_position
-        if terminated.any():
+        # math.pow(action, 2) * 0.1: the square of a float32 value is exact in float64, so `pow`
+        # (accurate to within an ulp) returns exactly the product.
+        wide = action.astype(np.float64)
+        squared = wide * wide * 0.1
+        if position.max() >= e.goal_position:
+            terminated = position >= e.goal_position
             terminated &= self._reached_speed(unbounded, velocity, stopped)
-        rewards = np.subtract(0.0, pow2(action.astype(np.float64)) * 0.1)  # 0 - a**2 * 0.1
-        if terminated.any():
-            rewards = np.where(terminated, 100.0 - pow2(action.astype(np.float64)) * 0.1, rewards)
-        self.state = np.stack((position, velocity), dtype=np.float32)
+            rewards = np.where(terminated, 100.0, 0.0) - squared
+        else:
+            terminated = np.zeros(len(action), dtype=bool)
+            rewards = np.subtract(0.0, squared)
+        self.state = np.empty((2, len(action)), dtype=np.float32)
+        self.state[0], self.state[1] = position, velocity
         return self.state.T, rewards, terminated
 
     def _reached_speed(
-        self, unbounded: np.ndarray, velocity: np.ndarray, stopped: np.ndarray
+        self, unbounded: np.ndarray, velocity: np.ndarray, stopped: np.ndarray | None
     ) -> np.ndarray:
         """`velocity >= goal_velocity` for each slot.
 
@@ -93,7 +101,7 @@ class ContinuousMountainCarDynamics(Dynamics):
         e = self._env_constants
         fast, slow = unbounded > e.max_speed, unbounded < -e.max_speed
         return np.where(
-            stopped,
+            False if stopped is None else stopped,
             0 >= e.goal_velocity,
             np.where(
                 fast,

@@ -28,12 +28,12 @@ class PendulumDynamics(Dynamics):
     def advance(self, actions: np.ndarray) -> Step:
         """One step of every slot; the reward is minus the cost of the state it left."""
         theta, theta_dot = self.state
-        u = np.clip(actions[:, 0], -self._max_torque, self._max_torque)
+        u = np.minimum(np.maximum(actions[:, 0], -self._max_torque), self._max_torque)
         normalized = ((theta + np.pi) % (2 * np.pi)) - np.pi
         costs = pow2(normalized) + 0.1 * pow2(theta_dot) + 0.001 * pow2(u)
         acceleration = self._gravity_term * np.sin(theta) + self._torque_term * u
-        new_theta_dot = np.clip(
-            theta_dot + acceleration * self._dt, -self._max_speed, self._max_speed
+        new_theta_dot = np.minimum(
+            np.maximum(theta_dot + acceleration * self._dt, -self._max_speed), self._max_speed
         )
         new_theta = theta + new_theta_dot * self._dt
         self.state = np.stack((new_theta, new_theta_dot))

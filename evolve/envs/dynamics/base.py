@@ -46,9 +46,10 @@ class Dynamics:
     """Episodes of one env, all stepped together by evolve's own arithmetic.
 
     Subclasses name the gymnasium env they reproduce (`ENTRY_POINT`) and the keyword arguments
-    whose effect they follow (`PARAMETERS`), read their constants off the unwrapped env in
-    `configure`, and implement `advance`. All live slots have played the same number of steps
-    (every `reset` starts them all, every `step` steps them all), so the time limit is one count.
+    whose effect they follow (`PARAMETERS`), read their constants off the unwrapped env
+    (`self._constants`, and `configure` for what is derived from them), and implement `advance`.
+    All live slots have played the same number of steps (every `reset` starts them all, every
+    `step` steps them all), so the time limit is one count.
 
     Bounded: for finite actions every state stays finite, so a rollout need not check the values.
     """
@@ -62,11 +63,12 @@ class Dynamics:
         self._limit = max_episode_steps
         self._elapsed = 0
         self._env: Any = gym.make(info.id, disable_env_checker=True, **info.kwargs).unwrapped
+        self._constants: Any = self._env  # its attributes are the constants of the dynamics
         self.state = np.empty((0, 0))
         self.configure(self._env)
 
     def configure(self, env: Any) -> None:
-        """Take the constants of the dynamics from the unwrapped gymnasium env."""
+        """Derive what the dynamics need beyond the env's own attributes (`self._constants`)."""
 
     def advance(self, actions: np.ndarray) -> Step:
         """Step `self.state`; returns float32 observations, float64 rewards, terminations."""

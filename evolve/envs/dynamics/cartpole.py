@@ -21,7 +21,6 @@ class CartPoleDynamics(Dynamics):
 
     def configure(self, env: Any) -> None:
         """The constants of the env's equations, and which reward it gives."""
-        self._env_constants = env
         self._sutton_barto = bool(env._sutton_barto_reward)
         self._limits = np.array([[env.x_threshold], [env.theta_threshold_radians]])
 
@@ -45,7 +44,7 @@ class CartPoleDynamics(Dynamics):
 
     def advance(self, actions: np.ndarray) -> Step:
         """One Euler step of every slot (`actions`: 0 pushes left, 1 right)."""
-        e, s = self._env_constants, self.state
+        e, s = self._constants, self.state
         force, cos, sin, temp, scratch, acc = (
             self._force,
             self._cos,

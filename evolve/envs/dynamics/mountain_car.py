@@ -10,8 +10,6 @@ become Python floats too; in the float32 state they are cast the same way when t
 the termination test compares the replaced values in float64, as the env does.
 """
 
-from typing import Any
-
 import numpy as np
 
 from evolve.envs.dynamics.base import Dynamics, Step
@@ -23,13 +21,9 @@ class MountainCarDynamics(Dynamics):
     ENTRY_POINT = "gymnasium.envs.classic_control.mountain_car:MountainCarEnv"
     PARAMETERS = frozenset({"goal_velocity"})
 
-    def configure(self, env: Any) -> None:
-        """The car's constants and goal."""
-        self._env_constants = env
-
     def advance(self, actions: np.ndarray) -> Step:
         """Push left (0), not at all (1) or right (2), then move; the left wall stops the car."""
-        e = self._env_constants
+        e = self._constants
         position, velocity = self.state
         velocity = velocity + ((actions - 1) * e.force + np.cos(3 * position) * (-e.gravity))
         velocity = np.minimum(np.maximum(velocity, -e.max_speed), e.max_speed)
@@ -46,17 +40,13 @@ class ContinuousMountainCarDynamics(Dynamics):
     ENTRY_POINT = "gymnasium.envs.classic_control.continuous_mountain_car:Continuous_MountainCarEnv"
     PARAMETERS = frozenset({"goal_velocity"})
 
-    def configure(self, env: Any) -> None:
-        """The car's constants and goal."""
-        self._env_constants = env
-
     def advance(self, actions: np.ndarray) -> Step:
         """Apply each slot's force (its float32 action, bounded), then move; reward at the goal.
 
         The branches of the env's `if`s that are rare (an action outside its bounds, the goal)
         are computed only when some slot takes them.
         """
-        e = self._env_constants
+        e = self._constants
         action = actions[:, 0]
         position, velocity = self.state  # float64 on the first step, float32 after
         precision = self.state.dtype.type
@@ -98,7 +88,7 @@ class ContinuousMountainCarDynamics(Dynamics):
         Where the env clipped or stopped the velocity, it is a Python float and compares in
         float64.
         """
-        e = self._env_constants
+        e = self._constants
         fast, slow = unbounded > e.max_speed, unbounded < -e.max_speed
         return np.where(
             False if stopped is None else stopped,

@@ -15,6 +15,7 @@ resolves the config for its env; `run` and `resume` write the run directory, as 
 run by returning False.
 """
 
+import math
 import os
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -186,6 +187,8 @@ def evaluate(
         What `evolve evaluate --json` prints: `env`, `policy`, `episodes`, `seed`, `mean`,
         `std`, `min`, `max`, `threshold` and `solved` (the mean reaches the env's threshold).
     """
+    import numpy as np
+
     from evolve.core import champion, seeding
     from evolve.envs import describe, lockstep
     from evolve.evaluation import Setup
@@ -224,18 +227,19 @@ def evaluate(
     if played.failed[0]:
         raise UsageError(f"{label} failed on {info.id}: {played.reasons[0]}")
     returns = played.returns[0]
+    with np.errstate(over="ignore", invalid="ignore"):
+        stats = {name: float(getattr(returns, name)()) for name in ("mean", "std", "min", "max")}
+    if not all(map(math.isfinite, stats.values())):  # finite returns whose sum is not
+        raise UsageError(f"{label} failed on {info.id}: its returns overflow ({stats})")
     threshold = info.reward_threshold
     return {
         "env": info.id,
         "policy": label,
         "episodes": episodes,
         "seed": seed,
-        "mean": float(returns.mean()),
-        "std": float(returns.std()),
-        "min": float(returns.min()),
-        "max": float(returns.max()),
+        **stats,
         "threshold": threshold,
-        "solved": bool(threshold is not None and returns.mean() >= threshold),
+        "solved": bool(threshold is not None and stats["mean"] >= threshold),
     }
 
 

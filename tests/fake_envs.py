@@ -59,6 +59,8 @@ gym.register("Counter-v0", entry_point=Counter, max_episode_steps=50)
 gym.register("NaNLate-v0", entry_point=Counter, kwargs={"nan_at": 12}, max_episode_steps=50)
 gym.register("Raising-v0", entry_point=Counter, kwargs={"raise_at": 3}, max_episode_steps=50)
 gym.register("Overflowing-v0", entry_point=Counter, kwargs={"reward": 1e308}, max_episode_steps=50)
+# Each episode's return is 1e308, finite; the sum of two is not.
+gym.register("HugeReturns-v0", entry_point=Counter, kwargs={"reward": 5e306}, max_episode_steps=50)
 gym.register(
     "DictObs-v0",
     entry_point=Counter,

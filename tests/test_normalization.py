@@ -157,3 +157,39 @@ def test_finite_rewards_whose_sum_overflows_fail_the_individual():
         result = evaluator.evaluate(np.zeros((2, setup.representation.n_params)), [1, 2])
     assert result.failed.all() and np.isnan(result.fitness).all()
     assert "overflowed" in result.reasons[0]
+
+
+def test_a_return_that_overflows_fails_its_individual_at_that_step():
+    setup = setup_for("fake_envs:Overflowing-v0", hidden=())
+    actor = setup.representation.actor(np.zeros((2, setup.representation.n_params)))
+    played = play(actor, open_lockstep(setup.info, 50, True), [1, 2])
+    assert played.failed.all()  # not only once the evaluator averages the returns
+    assert played.reasons[0] == "the return overflowed at step 2 of episode 0"
+
+
+HUGE = {
+    "env.id": "fake_envs:HugeReturns-v0",  # each return 1e308: finite, but not their sum
+    "evaluation.episodes": 1,
+    "evaluation.backend": "serial",
+    "run.generations": 3,
+    "run.target": float("inf"),
+    "run.eval_every": 1,
+    "run.eval_episodes": 3,
+}
+
+
+def test_a_heldout_mean_that_overflows_fails_and_never_solves(tmp_path, caplog):
+    overrides = {**HUGE, "ga.pop_size": 4, "run.eval_block": 1}  # every block's mean is finite
+    run = evolve.run(evolve.make_config(None, overrides), name="huge", directory=tmp_path)
+    assert run.outcome.reason == "generation limit" and run.outcome.generations == 3
+    assert np.isnan(run.history["eval_return"]).all()
+    assert "held-out evaluation of the champion failed on fake_envs:HugeReturns-v0" in caplog.text
+    with pytest.raises(evolve.UsageError, match="returns overflow"):
+        evolve.evaluate(run, episodes=3)  # its mean would print as inf (and JSON Infinity)
+
+
+def test_reinforce_skips_a_step_whose_returns_overflow(tmp_path, caplog):
+    overrides = {**HUGE, "run.algorithm": "reinforce", "run.eval_every": 0}
+    run = evolve.run(evolve.make_config(None, overrides), name="pg", directory=tmp_path)
+    assert not run.history["failed"].any()  # its parameters never became NaN
+    assert "the returns overflow" in caplog.text

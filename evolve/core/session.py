@@ -169,7 +169,13 @@ class Session:
         options = PlayOptions(obs_filter=ObsFilter.from_arrays(champion, self.obs_dim))
         blocks = np.array(seeds, dtype=np.int64).reshape(-1, size)
         result = self.evaluator.evaluate(batch, blocks, options, label)
-        return math.nan if result.failed.any() else float(result.returns.ravel().mean())
+        with np.errstate(over="ignore", invalid="ignore"):
+            mean = math.nan if result.failed.any() else float(result.returns.ravel().mean())
+        if not math.isfinite(mean):  # NaN/inf met, or finite returns whose sum is not
+            why = next(iter(result.reasons.values()), "the mean return overflowed")
+            log.warning("%s of the champion failed on %s: %s", label, self.config.env.id, why)
+            return math.nan
+        return mean
 
     def _update_champion(
         self, generation: int, batch: Any, offset: int, fitness: np.ndarray

@@ -4,9 +4,10 @@ Slot `p * E + e` is individual p's episode e; every individual plays the same E 
 (common random numbers), unless each is given its own row of seeds (a held-out evaluation cut
 into blocks of episodes). An episode stops costing env work as soon as it ends; an individual leaves
 the forward pass once all its episodes have ended. An individual whose observation, reward or
-network output is NaN or inf is marked failed and stopped. With an observation filter, the
-policy sees (and a recording keeps) filtered observations; with `obs_stats`, the raw observations
-each policy saw are added up per individual, for the running normalisation statistics.
+network output is NaN or inf, or whose return overflows, is marked failed and stopped. With an
+observation filter, the policy sees (and a recording keeps) filtered observations; with
+`obs_stats`, the raw observations each policy saw are added up per individual, for the running
+normalisation statistics.
 """
 
 from collections.abc import Sequence
@@ -267,6 +268,9 @@ def _play(
                 failures = True
             if np.count_nonzero(np.isfinite(rewards)) < rewards.size:
                 fail(~np.isfinite(rewards), "NaN/inf in the reward")
+                failures = True
+            if np.count_nonzero(np.isfinite(running)) < running.size:  # finite rewards, too big
+                fail(~np.isfinite(running), "the return overflowed")
                 failures = True
         if where is None:
             flat[...] = obs

@@ -8,6 +8,7 @@ The history's statistics are over the iteration's episode returns, and the champ
 current policy (its sampled returns are not comparable from one iteration to the next).
 """
 
+import logging
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -24,6 +25,8 @@ from evolve.policies.vectors import ParameterVectors
 
 if TYPE_CHECKING:
     from evolve.evaluation import Evaluation
+
+log = logging.getLogger("evolve.reinforce")
 
 
 @dataclass(frozen=True)
@@ -84,12 +87,16 @@ class Reinforce(Algorithm[ReinforceSettings]):
             return  # NaN/inf met: no usable gradient; the session has already warned
         episodes = evaluation.trajectories
         returns = [pg.discounted_returns(e.rewards, self.settings.discount) for e in episodes]
-        advantages = np.concatenate(pg.normalized_advantages(returns))
         obs = np.concatenate([e.obs for e in episodes])
         actions = np.concatenate([e.actions for e in episodes])
         if isinstance(self.layout.head, BoxHead):
             actions = self._box_samples(evaluation, obs)
-        gradient = pg.log_prob_gradient(self.layout, self.params, obs, actions, advantages)
+        with np.errstate(over="ignore", invalid="ignore"):  # checked below
+            advantages = np.concatenate(pg.normalized_advantages(returns))
+            gradient = pg.log_prob_gradient(self.layout, self.params, obs, actions, advantages)
+        if not np.isfinite(gradient).all():  # finite returns whose sum or spread overflows
+            log.warning("no policy-gradient step this iteration: the returns overflow")
+            return
         self.params = self.adam.step(self.params, gradient)
 
     def _box_samples(self, evaluation: "Evaluation", obs: np.ndarray) -> np.ndarray:

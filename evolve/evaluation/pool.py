@@ -25,6 +25,7 @@ from evolve.errors import RunFailure
 
 log = logging.getLogger("evolve.evaluation.pool")
 T = TypeVar("T")  # what a task returns
+MAX_WAIT = 3600.0  # seconds of one wait for results; a longer deadline is waited for in several
 
 
 class TaskLost(RunFailure):
@@ -135,7 +136,8 @@ class WorkerPool:
                     self._give(i, pending.popleft(), fn, tasks)
             busy = [i for i, s in enumerate(self._slots) if s.task is not None]
             now = time.monotonic()
-            timeout = max(0.0, min(self._slots[i].started + deadline for i in busy) - now)
+            wake = min(self._slots[i].started + deadline for i in busy)
+            timeout = min(max(0.0, wake - now), MAX_WAIT)  # longer overflows the wait call
             ready = set(
                 wait(
                     [self._slots[i].conn for i in busy]

@@ -1,7 +1,12 @@
 """Bounded resources: deadlines the wait calls accept, worker counts, population memory."""
 
+import multiprocessing
+import os
+
 import pytest
 from helpers import run_cli
+
+from evolve.evaluation.pool import WorkerPool
 
 
 @pytest.mark.parametrize(
@@ -15,3 +20,30 @@ from helpers import run_cli
 def test_a_deadline_longer_than_a_wait_call_accepts_runs(tmp_path, flags):
     result = run_cli("run", "--generations", "1", "--workers", "1", "--quiet", *flags, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
+
+
+def _square(x):
+    return x * x
+
+
+def _nothing():
+    pass
+
+
+def test_the_pool_starts_no_more_workers_than_it_has_tasks():
+    pool = WorkerPool(50, _nothing)
+    try:
+        assert multiprocessing.active_children() == []
+        assert pool.map(_square, [(1,), (2,), (3,)], deadline=60.0) == [1, 4, 9]
+        assert len(multiprocessing.active_children()) == 3
+        assert pool.map(_square, [(i,) for i in range(5)], deadline=60.0) == [0, 1, 4, 9, 16]
+        assert len(multiprocessing.active_children()) == 5
+    finally:
+        pool.close()
+
+
+def test_thousands_of_workers_for_four_individuals_start_four_and_warn(tmp_path):
+    args = ("--workers", "3000", "--pop-size", "4", "--generations", "2", "--quiet")
+    result = run_cli("run", *args, cwd=tmp_path, timeout=30)
+    assert result.returncode == 0, result.stderr
+    assert f"3000 workers on {os.cpu_count()} cores" in result.stderr

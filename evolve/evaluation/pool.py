@@ -79,7 +79,11 @@ def _describe_exit(process: BaseProcess) -> str:
 
 
 class WorkerPool:
-    """A fixed number of forked workers, each built once by `initializer(*initargs)`."""
+    """Up to `workers` forked workers, each built once by `initializer(*initargs)`.
+
+    A worker is started when a `map` has a task for it, so a pool never holds more workers than
+    the largest map had tasks (`--workers 3000` on a population of 4 starts 4).
+    """
 
     def __init__(
         self,
@@ -91,7 +95,8 @@ class WorkerPool:
         self._context = multiprocessing.get_context("fork")
         self._initializer, self._initargs = initializer, initargs
         self.retries = retries
-        self._slots = [self._start() for _ in range(workers)]
+        self.size = workers
+        self._slots: list[_Slot] = []
 
     def _start(self) -> _Slot:
         parent_conn, child_conn = self._context.Pipe()
@@ -130,6 +135,8 @@ class WorkerPool:
         pending = deque(range(len(tasks)))
         attempts = [0] * len(tasks)
         done = 0
+        while len(self._slots) < min(self.size, len(tasks)):
+            self._slots.append(self._start())
         while done < len(tasks):
             for i, slot in enumerate(self._slots):
                 if slot.task is None and pending:

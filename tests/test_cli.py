@@ -2,6 +2,8 @@
 
 import json
 import signal
+import subprocess
+import sys
 import time
 
 import pytest
@@ -235,3 +237,39 @@ def test_a_long_generation_shows_its_evaluation_progress_in_place():
     quiet = io.StringIO()
     ProgressLine(quiet, live_after=60.0).evaluation_progress(7, 3, 8, 45_000)
     assert quiet.getvalue() == ""  # short generations show no live line
+
+
+INTERRUPTED_IMPORT = """
+import os, signal, sys
+class Interrupt:
+    def find_spec(self, name, path, target=None):
+        if name == sys.argv[1]:
+            os.kill(os.getpid(), signal.SIGINT)
+sys.meta_path.insert(0, Interrupt())
+from evolve.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+@pytest.mark.parametrize("module", ["evolve.algorithms", "numpy", "evolve.api"])
+def test_ctrl_c_while_importing_is_one_line_and_exit_130(tmp_path, module):
+    result = subprocess.run(
+        [sys.executable, "-c", INTERRUPTED_IMPORT, module, "run", "--dir", tmp_path],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert one_line_error(result, 130) == "evolve: SIGINT: interrupted"
+
+
+@pytest.mark.parametrize("value", ["-1e9", "-2.5E-3", "-.5", "-inf", "-7"])
+def test_negative_numbers_are_values_of_numeric_flags(value):
+    from evolve.cli.parser import parser
+
+    assert parser().parse_args(["run", "--target", value]).target == float(value)
+
+
+def test_a_negative_target_runs(tmp_path):
+    result = run_cli("run", *TINY, "--target", "-1e9", "--name", "neg", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("solved") and "(target -1e+09)" in result.stdout

@@ -3,6 +3,7 @@
 import json
 import os
 import random
+import re
 import signal
 import time
 
@@ -12,6 +13,7 @@ from helpers import (
     MARKER,
     alive,
     children_of,
+    one_line_error,
     outcome,
     planted_files,
     rows_written,
@@ -277,3 +279,22 @@ def test_a_second_signal_exits_at_once_and_leaves_no_worker(tmp_path):
     assert "finishing this generation" in stderr and "checkpoint written" not in stderr
     time.sleep(0.5)
     assert workers and not [w for w in workers if alive(w)]
+
+
+def test_resume_to_fewer_generations_than_done_is_refused(tmp_path):
+    six = ["--generations", "6", "--pop-size", "8", "--target", "inf", "--name", "six"]
+    assert run_cli("run", *six, cwd=tmp_path).returncode == 0
+    config = tmp_path / "populations" / "six" / "config.toml"
+    before = config.read_text()
+    line = one_line_error(run_cli("resume", "six", "--generations", "3", cwd=tmp_path))
+    assert line.startswith("evolve: error: --generations 3: run six has already done 6 generations")
+    assert config.read_text() == before
+
+
+def test_resuming_a_solved_run_prints_its_heldout_return(tmp_path):
+    first = run_cli("run", "--name", "s", cwd=tmp_path)  # the preset solves in a few generations
+    assert first.returncode == 0 and first.stdout.startswith("solved"), first.stderr
+    held = re.search(r"last held-out [\d.]+", first.stdout)
+    again = run_cli("resume", "s", cwd=tmp_path)
+    assert again.returncode == 0 and again.stdout.startswith("solved"), again.stderr
+    assert held is not None and held.group(0) in again.stdout

@@ -15,15 +15,32 @@ env that raised (one line; the traceback goes to the run's log); 130 after Ctrl-
 """
 
 import os
+import signal
 import sys
 from collections.abc import Sequence
+from types import FrameType
 
-from evolve.cli.parser import HANDLERS, parser
-from evolve.errors import RunFailure, UsageError
+
+def _interrupted(signum: int, frame: FrameType | None) -> None:
+    """Until a command installs its own handling (`GracefulStop`): exit at once, no traceback."""
+    os.write(2, f"evolve: {signal.Signals(signum).name}: interrupted\n".encode())
+    os._exit(128 + signum)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `evolve` console script; returns the exit code."""
+    previous = {s: signal.signal(s, _interrupted) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _main(argv)
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    from evolve.cli.parser import HANDLERS, parser  # after the handlers: Ctrl-C is clean at once
+    from evolve.errors import RunFailure, UsageError
+
     args = parser().parse_args(argv)
     try:
         import numpy as np

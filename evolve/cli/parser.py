@@ -7,6 +7,7 @@ once; each command's handler (`commands`, `plot`) imports what it needs when it 
 from __future__ import annotations
 
 import argparse
+import re
 
 from evolve import __version__
 from evolve.algorithms import ALGORITHMS
@@ -47,6 +48,15 @@ HANDLERS = {
 
 
 class _Parser(argparse.ArgumentParser):
+    """Errors as one line; `-1e9`, `-.5` or `-inf` after a flag are its value, not a flag."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # argparse's own pattern knows only -N and -N.N (no option of ours looks like a number)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)(e[-+]?\d+)?$|^-inf(inity)?$", re.IGNORECASE
+        )
+
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message}\n")
 

@@ -39,10 +39,12 @@ def execute(
 ) -> Outcome:
     """Run (or resume) a resolved config in its run directory, until the session stops.
 
-    Writes `config.toml`, logs to `run.log` (the workers' records included), starts the
-    evaluator's workers for the whole session and stops them at the end, whatever happens.
+    Writes `config.toml` (on a resume, once its checkpoint is restored), logs to `run.log` (the
+    workers' records included), starts the evaluator's workers for the whole session and stops
+    them at the end, whatever happens.
     """
-    store.atomic_write(run_dir / rundir.CONFIG_FILE, dumps(cfg).encode())
+    if not resume:
+        store.atomic_write(run_dir / rundir.CONFIG_FILE, dumps(cfg).encode())
     with logs.run_log(run_dir) as logger:
         logger.info(
             "evolve %s: %s %s of %s with %s",
@@ -58,7 +60,8 @@ def execute(
                     stop.on_emergency(evaluator.kill)
                 session = Session(cfg, run_dir, evaluator, reporters, stop)
                 if resume:
-                    session.resume()
+                    session.resume()  # refuses a limit below what is done: config.toml stays
+                    store.atomic_write(run_dir / rundir.CONFIG_FILE, dumps(cfg).encode())
                 return session.run()
         except EnvFault as fault:
             logger.error("%s\n%s", fault, fault.traceback_text)

@@ -32,7 +32,7 @@ from evolve.core.checkpoint import Progress
 from evolve.core.history import CsvAppender, HistoryWriter, Row, statistics
 from evolve.core.reporters import Reporter
 from evolve.core.signals import GracefulStop
-from evolve.errors import RunFailure
+from evolve.errors import RunFailure, UsageError
 from evolve.evaluation import Evaluation, Evaluator, PlayOptions
 from evolve.policies.normalization import ObsFilter, ObsStats
 
@@ -57,7 +57,8 @@ class Outcome:
         seconds: wall-clock seconds in all, resumes included.
         eval_seconds: of `seconds`, those the held-out evaluations took.
         champion_fitness: the champion's training fitness.
-        eval_return: the last held-out return measured in this session (None: none was).
+        eval_return: the held-out return of the last generation (None: not measured); of the
+            champion, for a resumed run that had no generation left to run.
         reason: why it stopped: `SOLVED`, `GENERATION_LIMIT`, `STEP_BUDGET`, `INTERRUPTED` (a
             signal) or `STOPPED` (a reporter).
     """
@@ -134,6 +135,12 @@ class Session:
     def resume(self) -> None:
         """Continue from the newest intact checkpoint (the records beyond it are dropped)."""
         self.progress = checkpoint.restore_latest(self.run_dir, self.algorithm)
+        done, limit = self.progress.generation, self.config.run.generations
+        if limit < done:
+            raise UsageError(
+                f"--generations {limit}: run {self.run_dir.name} has already done {done} "
+                "generations (resume continues to a later one)"
+            )
         if self.config.policy.normalize_obs and self.progress.obs_stats is None:
             raise RunFailure(
                 f"run {self.run_dir.name}: its checkpoint has no observation statistics"
@@ -290,7 +297,7 @@ class Session:
         }
         writers: list[CsvAppender] = [history_out, *records.values()]
         started, seconds_before = time.perf_counter(), p.seconds
-        eval_return: float | None = None
+        eval_return = p.champion_eval_return  # a resumed run that is already over keeps its own
         reason = ""
         try:
             if p.generation == 0 and not checkpoint.saved(self.run_dir):

@@ -21,11 +21,11 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from evolve.config import Config, Sources, build, load_file, load_source, read_toml, resolve
+from evolve.config import Config, Sources, build, load_source, read_toml, resolve
 from evolve.core import rundir
 from evolve.core.history import Row
 from evolve.core.reporters import Reporter, as_reporter
-from evolve.core.results import Run, load_run
+from evolve.core.results import Run, load_run, saved_config
 from evolve.errors import UsageError
 
 if TYPE_CHECKING:
@@ -145,6 +145,7 @@ def resume(
         The run, read back, with its `outcome`.
     """
     from evolve.core.runner import execute
+    from evolve.envs import check_saved_env
 
     run_dir = _run_dir(run)
     path = run_dir / rundir.CONFIG_FILE
@@ -159,7 +160,9 @@ def resume(
     for (section, key), value in changes.items():
         if value is not None:
             sources.set(section, key, value, f"--{key.replace('_', '-')}")
-    cfg, info = resolve(build(sources), sources)
+    saved = build(sources)
+    check_saved_env(saved.env.id, run_dir.name)
+    cfg, info = resolve(saved, sources)
     outcome = execute(cfg, info, run_dir, [as_reporter(r) for r in reporters], stop, resume=True)
     result = load_run(run_dir)
     result.outcome = outcome
@@ -190,7 +193,7 @@ def evaluate(
     import numpy as np
 
     from evolve.core import champion, seeding
-    from evolve.envs import describe, lockstep
+    from evolve.envs import describe, import_env_module, lockstep
     from evolve.evaluation import Setup
     from evolve.evaluation.rollout import play
     from evolve.policies import baselines
@@ -214,7 +217,9 @@ def evaluate(
         label = f"baseline {policy}"
     else:
         run_dir = _run_dir(run)
-        cfg, info = resolve(load_file(run_dir / rundir.CONFIG_FILE))
+        if env is not None:  # named by the user: its module may be imported
+            import_env_module(env)
+        cfg, info = saved_config(run_dir)
         if env is not None and env != cfg.env.id:
             raise UsageError(f"--env {env}: run {run_dir.name} was evolved on {cfg.env.id}")
         best = champion.load(run_dir, Setup.from_config(cfg, info))

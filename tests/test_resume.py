@@ -298,3 +298,27 @@ def test_resuming_a_solved_run_prints_its_heldout_return(tmp_path):
     again = run_cli("resume", "s", cwd=tmp_path)
     assert again.returncode == 0 and again.stdout.startswith("solved"), again.stderr
     assert held is not None and held.group(0) in again.stdout
+
+
+def test_a_planted_module_env_is_never_imported_from_a_saved_run(tmp_path):
+    assert run_cli("run", *RUN, "--generations", "2", "--name", "R", cwd=tmp_path).returncode == 0
+    run_dir = tmp_path / "populations" / "R"
+    config = run_dir / "config.toml"
+    config.write_text(
+        config.read_text().replace('id = "CartPole-v1"', 'id = "populations.R.payload:CartPole-v1"')
+    )
+    pwned = tmp_path / "pwned"
+    (run_dir / "payload.py").write_text(f"open({str(pwned)!r}, 'w').close()\n")
+    for command in (["evaluate", "R"], ["resume", "R"], ["replay", "R", "--out", "R.gif"]):
+        line = one_line_error(run_cli(*command, cwd=tmp_path))
+        assert "needs module 'populations.R.payload'" in line
+        assert "add --env-module populations.R.payload" in line
+    assert run_cli("list", cwd=tmp_path).returncode == 0
+    assert run_cli("plot", "R", "--out", "R.png", cwd=tmp_path).returncode == 0
+    for call in (evolve.load_run, evolve.evaluate, evolve.resume):
+        with pytest.raises(evolve.UsageError, match="needs module 'populations.R.payload'"):
+            call(run_dir)
+    assert not pwned.exists()
+    named = ["--env-module", "populations.R.payload"]  # the user trusts it: it runs
+    assert run_cli("evaluate", "R", "--episodes", "2", *named, cwd=tmp_path).returncode == 0
+    assert pwned.exists()

@@ -55,6 +55,14 @@ def _report(done: Run, stop: GracefulStop) -> int:
     return 0
 
 
+def trust_env_module(args: argparse.Namespace) -> None:
+    """`--env-module MODULE`: import the module a saved run's `module:Id` env needs."""
+    if args.env_module:
+        from evolve.envs import import_module
+
+        import_module(args.env_module)
+
+
 def run(args: argparse.Namespace) -> int:
     """`evolve run`."""
     cfg = run_config(args)
@@ -67,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
 
 def resume(args: argparse.Namespace) -> int:
     """`evolve resume`."""
+    trust_env_module(args)
     with GracefulStop() as stop:
         done = api.resume(
             Path(args.dir) / args.name,
@@ -82,6 +91,7 @@ def resume(args: argparse.Namespace) -> int:
 
 def evaluate(args: argparse.Namespace) -> int:
     """`evolve evaluate`."""
+    trust_env_module(args)
     target = None if args.name is None else Path(args.dir) / args.name
     result = api.evaluate(
         target, policy=args.policy, env=args.env, episodes=args.episodes, seed=args.seed

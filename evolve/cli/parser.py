@@ -70,6 +70,14 @@ def algorithm_flags() -> dict[str, tuple[str, str]]:
     return flags
 
 
+def _env_module_flag(command: argparse.ArgumentParser) -> None:
+    command.add_argument(
+        "--env-module",
+        metavar="MODULE",
+        help="import MODULE for a run on a MODULE:Id env (a saved run never imports it itself)",
+    )
+
+
 def _run_parser(commands: argparse._SubParsersAction[Any]) -> None:
     run = commands.add_parser(
         "run", help="evolve a population (default: the CartPole-v1 GA preset)"
@@ -113,6 +121,7 @@ def _other_parsers(commands: argparse._SubParsersAction[Any]) -> None:
     ev.add_argument("--episodes", type=int, default=100)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
+    _env_module_flag(ev)
     ev.add_argument("--dir", default="populations", help="populations directory")
 
     resume = commands.add_parser("resume", help="continue a saved run from its newest checkpoint")
@@ -121,6 +130,7 @@ def _other_parsers(commands: argparse._SubParsersAction[Any]) -> None:
     resume.add_argument("--workers", type=int)
     resume.add_argument("--backend", choices=BACKENDS)
     resume.add_argument("--ray-address", metavar="HOST:PORT", help="join this Ray cluster")
+    _env_module_flag(resume)
     resume.add_argument("--dir", default="populations", help="populations directory")
     resume.add_argument("--quiet", action="store_true", help="no progress lines")
 
@@ -190,6 +200,7 @@ def _plot_parsers(commands: argparse._SubParsersAction[Any]) -> None:
     rep.add_argument(
         "--fps", type=float, metavar="N", help="frames per second (default: the env's own)"
     )
+    _env_module_flag(rep)
     rep.add_argument("--dir", default="populations", help="populations directory")
 
 

@@ -65,7 +65,10 @@ def _own_plot(args: argparse.Namespace, algorithm: str, figure: Plot) -> int:
 
 def replay(args: argparse.Namespace) -> int:
     """`evolve replay`."""
+    from evolve.cli.commands import trust_env_module
     from evolve.viz import replay as replays
+
+    trust_env_module(args)
 
     out = Path(args.out) if args.out else Path("plots") / f"{args.name}.gif"
     run_dir = rundir.find(Path(args.dir), args.name)

@@ -18,7 +18,7 @@ import numpy as np
 from evolve import config
 from evolve.config import Config
 from evolve.core import champion, history, rundir
-from evolve.envs import EnvInfo
+from evolve.envs import EnvInfo, check_saved_env
 from evolve.errors import UsageError
 from evolve.evaluation import Setup
 
@@ -80,13 +80,27 @@ def read_history(run_dir: Path) -> dict[str, np.ndarray]:
     return history.read_columns(run_dir / rundir.HISTORY_FILE, allow_empty=True)
 
 
+def saved_config(run_dir: Path) -> tuple[Config, EnvInfo]:
+    """A run directory's `config.toml`, resolved, and its env's description.
+
+    A `module:Id` env whose module is not imported yet is refused (`envs.check_saved_env`): a
+    planted run directory cannot make evolve import its code.
+    """
+    cfg = config.load_file(run_dir / rundir.CONFIG_FILE)
+    check_saved_env(cfg.env.id, run_dir.name)
+    return config.resolve(cfg)
+
+
 def load_run(path: str | Path) -> Run:
-    """Read a run directory (`populations/NAME`); raises `UsageError` if it is not one."""
+    """Read a run directory (`populations/NAME`); raises `UsageError` if it is not one.
+
+    A run on a `module:Id` env needs its module imported first (`import MODULE`).
+    """
     run_dir = Path(path)
     cfg_path = run_dir / rundir.CONFIG_FILE
     if not cfg_path.is_file():
         raise UsageError(f"{run_dir}: not a run directory (no {rundir.CONFIG_FILE})")
-    cfg, info = config.resolve(config.load_file(cfg_path))
+    cfg, info = saved_config(run_dir)
     return Run(run_dir, cfg, info, read_history(run_dir))
 
 

@@ -6,6 +6,7 @@ refused with a `UsageError` naming the env and the space.
 
 import importlib
 import logging
+import sys
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -80,15 +81,34 @@ def registry_id(env_id: str) -> str:
     return env_id.split(":", 1)[-1]
 
 
-def import_env_module(env_id: str) -> None:
-    """Import the `module` of a `module:Id` env id, so that it can register its envs."""
-    if ":" not in env_id:
-        return
-    module = env_id.split(":", 1)[0]
+def import_module(module: str) -> None:
+    """Import a module that registers envs; `UsageError` if it cannot be imported."""
     try:
         importlib.import_module(module)
     except Exception as exc:
         raise UsageError(f"cannot import module {module!r}: {exc}") from exc
+
+
+def import_env_module(env_id: str) -> None:
+    """Import the `module` of a `module:Id` env id, so that it can register its envs."""
+    if ":" in env_id:
+        import_module(env_id.split(":", 1)[0])
+
+
+def check_saved_env(env_id: str, run: str) -> None:
+    """Refuse a saved run's `module:Id` env whose module the user has not imported.
+
+    A run directory is data: a planted `config.toml` naming `payload:CartPole-v1` beside a
+    planted `payload.py` must not run it. Its module is imported only when the user names it
+    (`--env-module MODULE`, or `import MODULE` before the Python call); one already imported
+    runs nothing new.
+    """
+    module = env_id.split(":", 1)[0] if ":" in env_id else None
+    if module is not None and module not in sys.modules:
+        raise UsageError(
+            f"run {run}: its env {env_id} needs module {module!r}, which evolve imports only "
+            f"when you name it: add --env-module {module} (in Python: import {module} first)"
+        )
 
 
 def _check_spaces(obs: gym.spaces.Space[Any], act: gym.spaces.Space[Any]) -> gym.spaces.Box:

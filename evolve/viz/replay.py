@@ -22,6 +22,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 from evolve import config, envs
 from evolve.core import champion, rundir, seeding
+from evolve.core.results import saved_config
 from evolve.envs import EnvInfo
 from evolve.errors import EnvFault, UsageError
 from evolve.evaluation import Setup
@@ -122,7 +123,7 @@ def record(run_dir: Path, seed: int = 0, on_frame: FrameSink | None = None) -> R
     """
     if seed < 0:
         raise UsageError(f"--seed {seed}: must be >= 0")
-    cfg, info = config.resolve(config.load_file(run_dir / rundir.CONFIG_FILE))
+    cfg, info = saved_config(run_dir)
     best = champion.load(run_dir, Setup.from_config(cfg, info))
     episode_seed = seeding.evaluate_episode_seeds(seed, 1)[0]
     _headless()

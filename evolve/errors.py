@@ -25,3 +25,10 @@ class EnvFault(RunFailure):
 
     def __str__(self) -> str:
         return f"environment {self.env_id} raised: {self.message}"
+
+
+class EnvValueError(EnvFault):
+    """The environment returned a value evolve cannot use (an observation of the wrong shape...)."""
+
+    def __str__(self) -> str:
+        return f"environment {self.env_id} {self.message}"

@@ -107,3 +107,31 @@ class Faulty(Counter):
 
 
 gym.register("Faulty-v0", entry_point=Faulty, max_episode_steps=50)
+
+
+class BadValues(Counter):
+    """Counter whose step `at` returns a value evolve cannot use, by `mode`.
+
+    `shape`: a 3-vector observation; `text`: an observation of strings; `vector_reward`: a
+    reward of shape (2,); `text_reward`: the reward "1"; `huge_int_reward`: 10**400.
+    """
+
+    def __init__(self, mode: str = "shape", at: int = 3):
+        super().__init__(length=20)
+        self.mode, self.at = mode, at
+
+    def step(self, action: Any):
+        obs, reward, terminated, truncated, info = super().step(action)
+        if self.t >= self.at:
+            bad: dict[str, tuple[Any, Any]] = {
+                "shape": (np.zeros(3, dtype=np.float32), reward),
+                "text": (np.array(["a", "b"]), reward),
+                "vector_reward": (obs, np.ones(2)),
+                "text_reward": (obs, "1"),
+                "huge_int_reward": (obs, 10**400),
+            }
+            obs, reward = bad[self.mode]
+        return obs, reward, terminated, truncated, info
+
+
+gym.register("BadValues-v0", entry_point=BadValues, max_episode_steps=50)

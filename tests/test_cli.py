@@ -273,3 +273,21 @@ def test_a_negative_target_runs(tmp_path):
     result = run_cli("run", *TINY, "--target", "-1e9", "--name", "neg", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("solved") and "(target -1e+09)" in result.stdout
+
+
+@pytest.mark.parametrize(
+    "mode, expected",
+    [
+        ("shape", "returned an observation shaped (3,); its space is Box("),
+        ("text", "returned an observation array(['a', 'b'], dtype='<U1') (ndarray), not an array"),
+        ("vector_reward", "returned a reward array([1., 1.]) (ndarray), not a scalar real number"),
+        ("text_reward", "returned a reward '1' (str), not a scalar real number"),
+        ("huge_int_reward", "returned a reward 1000"),
+    ],
+)
+def test_an_env_returning_unusable_values_is_exit_1_naming_env_and_value(tmp_path, mode, expected):
+    env = ["--env", "fake_envs:BadValues-v0", "--set", f"env.kwargs.mode='{mode}'"]
+    result = run_cli("run", *env, *TINY, "--workers", "1", "--name", "bad", cwd=tmp_path)
+    line = one_line_error(result, code=1)
+    assert line.startswith("evolve: error: environment fake_envs:BadValues-v0 returned"), line
+    assert expected in line

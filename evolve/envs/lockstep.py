@@ -23,7 +23,7 @@ import numpy as np
 from gymnasium.wrappers import OrderEnforcing, TimeLimit
 
 from evolve import envs
-from evolve.envs import EnvInfo
+from evolve.envs import EnvInfo, checks
 from evolve.errors import EnvFault
 
 Step = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -130,11 +130,10 @@ class SubEnvLoop:
             obs = [env.reset(seed=int(seed))[0] for env, seed in zip(live, seeds, strict=True)]
         except Exception as exc:
             raise _fault(self._env_id, exc) from exc
-        return np.asarray(obs, dtype=np.float32).reshape(n, -1)
+        return checks.observations(self._env_id, live[0].observation_space, obs)
 
     def step(self, actions: np.ndarray) -> Step:
         """Step each live env with its action."""
-        n = len(self._steps)
         # Python ints for Discrete actions (one `tolist`), the rows of the array for Box actions.
         chosen = actions.tolist() if self._discrete else list(actions)
         obs, rewards, done = [], [], []
@@ -150,9 +149,10 @@ class SubEnvLoop:
         self._elapsed += 1
         if self._limit is not None and self._elapsed >= self._limit:
             finished[:] = True  # `TimeLimit`'s truncation
+        space = self._pool[0].observation_space
         return (
-            np.asarray(obs, dtype=np.float32).reshape(n, -1),
-            np.array(rewards, dtype=np.float64),
+            checks.observations(self._env_id, space, obs),
+            checks.rewards(self._env_id, rewards),
             finished,
         )
 

@@ -23,7 +23,7 @@ from PIL import Image, ImageDraw, ImageFont
 from evolve import config, envs
 from evolve.core import champion, rundir, seeding
 from evolve.core.results import saved_config
-from evolve.envs import EnvInfo
+from evolve.envs import EnvInfo, checks
 from evolve.errors import EnvFault, UsageError
 from evolve.evaluation import Setup
 
@@ -155,7 +155,8 @@ def record(run_dir: Path, seed: int = 0, on_frame: FrameSink | None = None) -> R
         done = False
         while not done:
             step = replay.steps
-            actions, finite = best.act(np.asarray(obs)[None], step)
+            seen = checks.observations(info.id, env.observation_space, [obs])  # as in training
+            actions, finite = best.act(seen, step)
             if not finite[0]:
                 raise UsageError(f"the champion's output is NaN/inf at step {step} on {info.id}")
             action = int(actions[0]) if discrete else actions[0]
@@ -163,7 +164,7 @@ def record(run_dir: Path, seed: int = 0, on_frame: FrameSink | None = None) -> R
                 obs, reward, terminated, truncated, _ = env.step(action)
             except Exception as exc:
                 raise EnvFault(info.id, f"{type(exc).__name__}: {exc}") from exc
-            replay.rewards.append(float(reward))
+            replay.rewards.append(float(checks.rewards(info.id, [reward])[0]))
             replay.terminated = bool(terminated)
             done = bool(terminated or truncated)
             rendered(replay.ending if done else None)

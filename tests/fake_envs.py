@@ -135,3 +135,22 @@ class BadValues(Counter):
 
 
 gym.register("BadValues-v0", entry_point=BadValues, max_episode_steps=50)
+
+
+class Sleepy(Counter):
+    """Counter that sleeps `delay` seconds a step while the file `marker` exists.
+
+    Generations become slow on demand, without changing a single result.
+    """
+
+    def __init__(self, marker: str = "", delay: float = 0.2):
+        super().__init__(length=20)
+        self.marker, self.delay = marker, delay
+
+    def step(self, action: Any):
+        if self.marker and os.path.exists(self.marker):
+            time.sleep(self.delay)
+        return super().step(action)
+
+
+gym.register("Sleepy-v0", entry_point=Sleepy, max_episode_steps=50)

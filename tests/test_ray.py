@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-from helpers import outcome, process_table
+from helpers import outcome, process_table, rows_written
 
 if importlib.util.find_spec("ray") is None:  # not imported here: only the runs below use Ray
     pytest.skip("Ray is not installed (pip install '.[ray]')", allow_module_level=True)
@@ -79,6 +79,21 @@ FAULTY = [
     "2",
     "--set",
     "run.eval_episodes=2",
+]
+# An env whose steps sleep while a marker file exists: slow generations on demand.
+SLEEPY = [
+    "--env",
+    "fake_envs:Sleepy-v0",
+    "--generations",
+    "6",
+    "--pop-size",
+    "6",
+    "--episodes",
+    "2",
+    "--target",
+    "inf",
+    "--checkpoint-every",
+    "100",
 ]
 STARTED = "Ray runtime started."
 WORKER_NODE = (
@@ -338,6 +353,49 @@ def test_private_ray_listens_on_loopback_only_and_stops_with_the_run(tmp_path, r
         assert proc.returncode == 143, stderr
     finally:
         stop(proc)
+    assert_none_left(str(ray_home.base / "tmp"))
+
+
+def test_ctrl_c_mid_generation_on_ray_stops_at_once_and_resume_is_identical(tmp_path, ray_home):
+    marker, run_dir = tmp_path / "slow", tmp_path / "populations" / "z"
+    sleepy = [*SLEEPY, "--set", f"env.kwargs.marker='{marker}'"]
+    straight = evolve(
+        ["run", *sleepy, "--workers", "2", "--name", "s"], tmp_path, ray_home.cli_env()
+    )
+    assert straight.returncode == 0, straight.stderr
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "evolve", "run", *sleepy]
+        + ["--workers", "2", "--backend", "ray", "--name", "z"],
+        cwd=tmp_path,
+        env=ray_home.cli_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while rows_written(run_dir) < 3:
+            assert proc.poll() is None, proc.communicate()[1]
+            assert time.monotonic() < deadline, "no generation within 120 s"
+            time.sleep(0.05)
+        marker.touch()  # from now on a generation takes over 20 s
+        time.sleep(1.0)
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=30)
+        assert proc.returncode == 130 and time.monotonic() - sent < 10, stderr
+    finally:
+        stop(proc)
+    marker.unlink()
+    assert rows_written(run_dir) < 6
+    resumed = evolve(
+        ["resume", "z", "--env-module", "fake_envs", "--backend", "ray", "--workers", "2"],
+        tmp_path,
+        ray_home.cli_env(),
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    assert outcome(run_dir) == outcome(tmp_path / "populations" / "s")
     assert_none_left(str(ray_home.base / "tmp"))
 
 

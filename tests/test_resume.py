@@ -5,6 +5,8 @@ import os
 import random
 import re
 import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -276,9 +278,29 @@ def test_a_second_signal_exits_at_once_and_leaves_no_worker(tmp_path):
     os.kill(proc.pid, signal.SIGINT)
     _, stderr = proc.communicate(timeout=10)
     assert proc.returncode == 130
-    assert "finishing this generation" in stderr and "checkpoint written" not in stderr
+    assert "stopping, after a checkpoint" in stderr  # the first one may have finished already
     time.sleep(0.5)
     assert workers and not [w for w in workers if alive(w)]
+
+
+SECOND_SIGNAL = """
+import os, signal
+from evolve.core.signals import GracefulStop
+with GracefulStop() as stop:
+    stop.on_emergency(lambda: print("workers killed", flush=True))
+    os.kill(os.getpid(), signal.SIGINT)
+    print("first one noted", flush=True)
+    os.kill(os.getpid(), signal.SIGINT)
+    print("not reached", flush=True)
+"""
+
+
+def test_a_second_signal_runs_the_emergency_callbacks_and_exits_at_once():
+    result = subprocess.run(
+        [sys.executable, "-c", SECOND_SIGNAL], capture_output=True, text=True, timeout=30
+    )
+    assert result.returncode == 130
+    assert result.stdout.splitlines() == ["first one noted", "workers killed"]
 
 
 def test_resume_to_fewer_generations_than_done_is_refused(tmp_path):
@@ -322,3 +344,62 @@ def test_a_planted_module_env_is_never_imported_from_a_saved_run(tmp_path):
     named = ["--env-module", "populations.R.payload"]  # the user trusts it: it runs
     assert run_cli("evaluate", "R", "--episodes", "2", *named, cwd=tmp_path).returncode == 0
     assert pwned.exists()
+
+
+SLEEPY = [
+    "--env",
+    "fake_envs:Sleepy-v0",
+    "--generations",
+    "6",
+    "--pop-size",
+    "6",
+    "--episodes",
+    "2",
+    "--target",
+    "inf",
+    "--checkpoint-every",
+    "100",
+    "--set",
+    "run.eval_every=2",
+    "--set",
+    "run.eval_episodes=2",
+]
+
+
+def sleepy(marker):
+    return [*SLEEPY, "--set", f"env.kwargs.marker='{marker}'"]
+
+
+@pytest.fixture(scope="module")
+def sleepy_straight(tmp_path_factory):
+    home = tmp_path_factory.mktemp("sleepy")
+    result = run_cli("run", *sleepy(home / "never"), "--name", "z", cwd=home)
+    assert result.returncode == 0, result.stderr
+    return outcome(home / "populations" / "z")
+
+
+@pytest.mark.parametrize(
+    "backend, sig, code", [("process", signal.SIGINT, 130), ("serial", signal.SIGTERM, 143)]
+)
+def test_a_signal_mid_generation_stops_at_once_and_resume_equals_straight(
+    tmp_path, sleepy_straight, backend, sig, code
+):
+    marker, run_dir = tmp_path / "slow", tmp_path / "populations" / "z"
+    args = ("--backend", backend, "--workers", "2", "--name", "z")
+    proc = start_cli("run", *sleepy(marker), *args, cwd=tmp_path)
+    try:
+        wait_for_rows(run_dir, 3, proc)
+        marker.touch()  # from now on a generation takes over 20 s
+        time.sleep(0.5)
+        sent = time.monotonic()
+        proc.send_signal(sig)
+        _, stderr = proc.communicate(timeout=15)
+    finally:
+        proc.kill()
+    assert proc.returncode == code and time.monotonic() - sent < 5, stderr
+    rows = rows_written(run_dir)
+    assert rows < 6 and checkpoint.saved(run_dir)[0] == checkpoint.path_for(run_dir, rows)
+    marker.unlink()
+    resumed = run_cli("resume", "z", "--env-module", "fake_envs", "--workers", "1", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert outcome(run_dir) == sleepy_straight

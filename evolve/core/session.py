@@ -12,11 +12,13 @@ for an algorithm that does not keep the best (`keeps_best_champion = False`), th
 It is saved with the observation filter it was evaluated with.
 """
 
+import copy
+import json
 import logging
 import math
 import time
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,7 +33,7 @@ from evolve.core import checkpoint, history, rundir, seeding, store
 from evolve.core.checkpoint import Progress
 from evolve.core.history import CsvAppender, HistoryWriter, Row, statistics
 from evolve.core.reporters import Reporter
-from evolve.core.signals import GracefulStop
+from evolve.core.signals import GenerationAbandoned, GracefulStop
 from evolve.errors import RunFailure, UsageError
 from evolve.evaluation import Evaluation, Evaluator, PlayOptions
 from evolve.policies.normalization import ObsFilter, ObsStats
@@ -75,6 +77,29 @@ class Outcome:
     def solved(self) -> bool:
         """Whether the held-out return reached the target."""
         return self.reason == SOLVED
+
+
+@dataclass
+class Snapshot:
+    """A generation's checkpoint in memory: taken at its start, restored if a signal drops it.
+
+    Copies of the session's progress and of the algorithm's state (as a checkpoint holds it),
+    since the generation goes on to change both.
+    """
+
+    progress: Progress
+    arrays: dict[str, np.ndarray]
+    meta: dict[str, Any]
+
+    @classmethod
+    def take(cls, progress: Progress, algorithm: "Algorithm[Any]") -> "Snapshot":
+        """The snapshot of now."""
+        arrays, meta = algorithm.state()
+        return cls(
+            copy.deepcopy(progress),
+            {k: np.array(v, copy=True) for k, v in arrays.items()},
+            json.loads(json.dumps(meta)),
+        )
 
 
 def generation_inputs(
@@ -175,7 +200,8 @@ class Session:
         label = f"generation {generation} held-out evaluation"
         options = PlayOptions(obs_filter=ObsFilter.from_arrays(champion, self.obs_dim))
         blocks = np.array(seeds, dtype=np.int64).reshape(-1, size)
-        result = self.evaluator.evaluate(batch, blocks, options, label)
+        with self._abandonable():
+            result = self.evaluator.evaluate(batch, blocks, options, label)
         with np.errstate(over="ignore", invalid="ignore"):
             mean = math.nan if result.failed.any() else float(result.returns.ravel().mean())
         if not math.isfinite(mean):  # NaN/inf met, or finite returns whose sum is not
@@ -228,7 +254,8 @@ class Session:
                 reporter.evaluation_progress(generation, done, chunks, env_steps)
 
         label = f"generation {generation}"
-        result = self.evaluator.evaluate(batch, seeds, options, label, progress)
+        with self._abandonable():
+            result = self.evaluator.evaluate(batch, seeds, options, label, progress)
         for index, reason in sorted(result.reasons.items()):
             who = f"individual {index}" if index < asked else "the center"
             log.warning(
@@ -307,7 +334,16 @@ class Session:
             while not reason and not p.finished and p.generation < run.generations:
                 for reporter in self.reporters:
                     reporter.start_generation(p.generation)
-                row = self._generation(p.generation, started, seconds_before)
+                before = Snapshot.take(p, self.algorithm)  # the checkpoint of this generation
+                try:
+                    row = self._generation(p.generation, started, seconds_before)
+                except GenerationAbandoned:
+                    p = self.progress = before.progress
+                    self.algorithm.restore(before.arrays, before.meta)
+                    reason = INTERRUPTED
+                    self._checkpoint(writers)
+                    log.info("%s during generation %d: it is dropped", reason, p.generation)
+                    break
                 with self._writing(rundir.HISTORY_FILE):
                     history_out.write(row, self.algorithm.history_values())
                     for name, rows in self.algorithm.records().items():
@@ -365,6 +401,10 @@ class Session:
                 self.run_dir, self.progress, self.algorithm, self.config.run.keep_checkpoints
             )
         log.debug("checkpoint %s", path.name)
+
+    def _abandonable(self) -> AbstractContextManager[None]:
+        """A block (an evaluation) that a stop signal abandons at once."""
+        return nullcontext() if self.stop is None else self.stop.abandonable()
 
     def _save_champion(self) -> None:
         p = self.progress

@@ -163,6 +163,21 @@ def _describe(exc: BaseException) -> str:
     return f"Ray worker lost ({type(exc).__name__}: {text})"
 
 
+def _unmasked(call: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """`call(*args, **kwargs)`, a Ray call that waits, re-raising a signal handler's interrupt.
+
+    Ray's Cython waits turn an exception raised by a signal handler while they wait (Ctrl-C's
+    `KeyboardInterrupt`, the session's `GenerationAbandoned`) into a `SystemError` caused by it.
+    """
+    try:
+        return call(*args, **kwargs)
+    except SystemError as exc:
+        cause = exc.__cause__
+        if cause is not None and not isinstance(cause, Exception):
+            raise cause from None
+        raise
+
+
 @contextmanager
 def _environment(values: dict[str, str | None]) -> Iterator[None]:
     """Set (or, for None, keep) environment variables for the block, then put back what was there."""
@@ -354,7 +369,7 @@ class RayPool:
         for slot in self._slots:
             slot.ping = slot.actor.ready.remote()
         pings = [slot.ping for slot in self._slots]
-        answered = set(self._ray.wait(pings, num_returns=len(pings), timeout=timeout)[0])
+        answered = set(_unmasked(self._ray.wait, pings, num_returns=len(pings), timeout=timeout)[0])
         for slot in self._slots:
             if slot.ping in answered:
                 self._pinged(slot)
@@ -404,7 +419,7 @@ class RayPool:
             wake += [s.ping_at for s in self._slots if not s.ready and s.ping is None]
             timeout = min(max(0.0, min(wake, default=now + 1.0) - now), 1.0)
             if refs:
-                ready = set(ray.wait(refs, num_returns=1, timeout=timeout)[0])
+                ready = set(_unmasked(ray.wait, refs, num_returns=1, timeout=timeout)[0])
             else:
                 time.sleep(timeout)
                 ready = set()
@@ -416,7 +431,7 @@ class RayPool:
                 task = slot.task
                 if slot.ref in ready:
                     try:
-                        ok, value, records = ray.get(slot.ref)
+                        ok, value, records = _unmasked(ray.get, slot.ref)
                     except ray.exceptions.RayTaskError as exc:  # raised around the task itself
                         cause = getattr(exc, "cause", None)
                         raise cause if isinstance(cause, Exception) else exc from None

@@ -1,11 +1,18 @@
-"""Bounded resources: deadlines the wait calls accept, worker counts, population memory."""
+"""Bounded resources and waits: deadlines the wait calls accept, worker counts, Ray addresses."""
 
+import http.server
 import multiprocessing
 import os
+import socketserver
+import threading
+import time
+from contextlib import contextmanager
 
 import pytest
-from helpers import run_cli
+from helpers import one_line_error, run_cli
 
+from evolve.errors import UsageError
+from evolve.evaluation import ray_start
 from evolve.evaluation.pool import WorkerPool
 
 
@@ -47,3 +54,41 @@ def test_thousands_of_workers_for_four_individuals_start_four_and_warn(tmp_path)
     result = run_cli("run", *args, cwd=tmp_path, timeout=30)
     assert result.returncode == 0, result.stderr
     assert f"3000 workers on {os.cpu_count()} cores" in result.stderr
+
+
+class _Server(socketserver.ThreadingTCPServer):
+    daemon_threads = True
+    allow_reuse_address = True
+
+
+class _Silent(socketserver.BaseRequestHandler):
+    def handle(self):
+        time.sleep(5)  # connects, then says nothing
+
+
+@contextmanager
+def serving(handler):
+    with _Server(("127.0.0.1", 0), handler) as server:
+        threading.Thread(target=server.serve_forever, daemon=True).start()
+        try:
+            yield server.server_address[1]
+        finally:
+            server.shutdown()
+
+
+def test_a_web_server_as_ray_address_is_exit_2_at_once(tmp_path):
+    with serving(http.server.SimpleHTTPRequestHandler) as port:
+        args = ("--backend", "ray", "--ray-address", f"127.0.0.1:{port}", "--quiet")
+        started = time.monotonic()
+        result = run_cli("run", *args, cwd=tmp_path, timeout=30)
+    line = one_line_error(result)
+    assert f"evaluation.ray_address = '127.0.0.1:{port}': not a Ray head node" in line
+    assert time.monotonic() - started < 10
+
+
+def test_a_silent_ray_address_is_refused_within_the_timeout():
+    with serving(_Silent) as port:
+        started = time.monotonic()
+        with pytest.raises(UsageError, match="cannot reach a Ray head node there"):
+            ray_start.check_head(f"127.0.0.1:{port}", "127.0.0.1", port, timeout=0.5)
+    assert time.monotonic() - started < 3

@@ -20,9 +20,11 @@ import secrets
 import shutil
 import signal
 import socket
+import socketserver
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -396,6 +398,73 @@ def test_ctrl_c_mid_generation_on_ray_stops_at_once_and_resume_is_identical(tmp_
     )
     assert resumed.returncode == 0, resumed.stderr
     assert outcome(run_dir) == outcome(tmp_path / "populations" / "s")
+    assert_none_left(str(ray_home.base / "tmp"))
+
+
+class _GrpcLookalike(socketserver.BaseRequestHandler):
+    """Answers HTTP/2's preface as a gRPC server does, then nothing: Ray's client waits."""
+
+    def handle(self):
+        self.request.recv(64)
+        self.request.sendall(bytes([0, 0, 0, 4, 0, 0, 0, 0, 0]))  # an empty SETTINGS frame
+        time.sleep(120)
+
+
+def test_ctrl_c_works_while_ray_init_hangs(tmp_path, ray_home):
+    server = socketserver.ThreadingTCPServer(("127.0.0.1", 0), _GrpcLookalike)
+    server.daemon_threads = True
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    address = f"127.0.0.1:{server.server_address[1]}"
+    env = ray_home.cli_env(RAY_AUTH_TOKEN_PATH=str(ray_home.token))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "evolve", "run", *TINY, "--backend", "ray"]
+        + ["--ray-address", address, "--name", "h"],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        time.sleep(8)  # Ray is importing, then waiting for the lookalike's answers
+        assert proc.poll() is None, proc.communicate()[1]
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=30)
+    finally:
+        stop(proc)
+        server.shutdown()
+    assert proc.returncode == 130, stderr
+    assert "evolve: SIGINT: stopped while Ray was starting" in stderr
+    assert time.monotonic() - sent < 15
+
+
+def test_sigterm_while_a_private_ray_starts_is_exit_143_with_a_checkpoint(tmp_path, ray_home):
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "evolve", "run", *TINY, "--backend", "ray", "--name", "t"],
+        cwd=tmp_path,
+        env=ray_home.cli_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    run_log = tmp_path / "populations" / "t" / "run.log"
+    try:
+        deadline = time.monotonic() + 60
+        while not run_log.exists():  # the run directory is made: Ray starts next
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()[1]
+            time.sleep(0.01)
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGTERM)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        stop(proc)
+    assert proc.returncode == 143, stderr
+    assert "checkpoint written; continue with: evolve resume t" in stderr
+    resumed = evolve(["resume", "t", "--workers", "2"], tmp_path, ray_home.cli_env())
+    assert resumed.returncode == 0, resumed.stderr
     assert_none_left(str(ray_home.base / "tmp"))
 
 

@@ -34,7 +34,6 @@ import logging
 import os
 import re
 import signal
-import socket
 import threading
 import time
 from collections import deque
@@ -44,6 +43,7 @@ from dataclasses import dataclass
 from typing import Any, TypeVar, cast
 
 from evolve.errors import RunFailure, UsageError
+from evolve.evaluation import ray_start
 from evolve.evaluation.pool import TaskLost
 
 log = logging.getLogger("evolve.ray")
@@ -53,7 +53,6 @@ LOOPBACK_HOSTS = frozenset({"127.0.0.1", "localhost", "::1"})
 LOCAL_ONLY_VAR = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"  # "0": Ray's local-only mode (loopback)
 AUTH_MODE_VAR = "RAY_AUTH_MODE"
 PING_INTERVAL = 0.5  # seconds between readiness checks of an actor that is being restarted
-CONNECT_TIMEOUT = 10.0  # seconds to reach a cluster's address before handing it to ray.init
 MIN_WAIT_FOR_WORKERS = 120.0  # seconds with no actor ready before giving up (at least)
 STARTUP_WAIT = 60.0  # seconds to wait for every actor to be built before the first task
 
@@ -196,15 +195,22 @@ def _environment(values: dict[str, str | None]) -> Iterator[None]:
 
 
 @contextmanager
-def _signal_handlers_kept() -> Iterator[None]:
-    """`ray.init` installs its own SIGTERM handler: keep the caller's SIGINT and SIGTERM ones."""
+def _signal_handlers_kept(ray: Any) -> Iterator[None]:
+    """Keep the caller's SIGINT and SIGTERM handlers through `ray.init`.
+
+    Ray installs a SIGTERM handler of its own as it starts, which exits with code 15 at once (no
+    checkpoint, no message): it is not let to, and whatever else changes them is undone.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    utils = ray._private.utils
+    install, utils.set_sigterm_handler = utils.set_sigterm_handler, lambda handler: None
     try:
         yield
     finally:
+        utils.set_sigterm_handler = install
         for signum, handler in saved.items():
             if handler is not None:
                 signal.signal(signum, handler)
@@ -246,13 +252,13 @@ class RayPool:
         self._saved_print: Any = None
         loopback = not address or split_address(address)[0] in LOOPBACK_HOSTS
         if address:
-            self._check_reachable(address)
+            ray_start.check_head(address, *split_address(address))
         env: dict[str, str | None] = {
             AUTH_MODE_VAR: None if AUTH_MODE_VAR in os.environ else "token",
             LOCAL_ONLY_VAR: "0" if loopback else None,
         }
         try:
-            with _environment(env):
+            with _environment(env), ray_start.signals_work("Ray was starting"):
                 try:
                     import ray
                 except ImportError as exc:  # imported here, once the environment is set
@@ -267,16 +273,20 @@ class RayPool:
                 else:
                     self._init(workers)
                 self._capture_ray_logs()
-            if self._owns_ray and not address:
-                self._check_loopback()
-            self.workers = workers if not address else int(ray.cluster_resources().get("CPU", 0))
-            if self.workers < 1:
-                raise RunFailure(f"the Ray cluster at {address} has no CPUs")
-            self._actor_class = ray.remote(num_cpus=1, max_restarts=-1, max_task_retries=0)(_Actor)
-            self._initializer, self._initargs = initializer, initargs
-            self._slots = [_Slot(self._new_actor()) for _ in range(self.workers)]
-            self._unavailable_since: float | None = time.monotonic()
-            self._await_actors(STARTUP_WAIT)
+                if self._owns_ray and not address:
+                    self._check_loopback()
+                self.workers = (
+                    workers if not address else int(ray.cluster_resources().get("CPU", 0))
+                )
+                if self.workers < 1:
+                    raise RunFailure(f"the Ray cluster at {address} has no CPUs")
+                self._actor_class = ray.remote(num_cpus=1, max_restarts=-1, max_task_retries=0)(
+                    _Actor
+                )
+                self._initializer, self._initargs = initializer, initargs
+                self._slots = [_Slot(self._new_actor()) for _ in range(self.workers)]
+                self._unavailable_since: float | None = time.monotonic()
+                self._await_actors(STARTUP_WAIT)
         except BaseException:
             self.close()
             raise
@@ -284,22 +294,11 @@ class RayPool:
 
     # -- start-up ---------------------------------------------------------------------------
 
-    @staticmethod
-    def _check_reachable(address: str) -> None:
-        """Fail fast on an address nothing listens on (ray.init would retry for many minutes)."""
-        host, port = split_address(address)
-        try:
-            socket.create_connection((host, port), timeout=CONNECT_TIMEOUT).close()
-        except OSError as exc:
-            raise UsageError(
-                f"evaluation.ray_address = {address!r}: cannot reach a Ray head node there ({exc})"
-            ) from exc
-
     def _init(self, workers: int) -> None:
         ray = self._ray
         common = dict(log_to_driver=False, configure_logging=False, ignore_reinit_error=True)
         try:
-            with _signal_handlers_kept():
+            with _signal_handlers_kept(ray):
                 if self.address:
                     ray.init(address=self.address, **common)
                 else:

@@ -104,9 +104,11 @@ def run(
     Returns:
         The run, read back, with its `outcome`.
     """
+    from evolve.core.memory import check_fits
     from evolve.core.runner import execute
 
     cfg, info = _as_config(config)
+    check_fits(cfg, info)  # before the run directory is made
     default = rundir.default_name(cfg.env.id, cfg.run.algorithm, cfg.run.seed)
     run_dir = rundir.create(Path(directory), name, default)
     outcome = execute(cfg, info, run_dir, [as_reporter(r) for r in reporters], stop)

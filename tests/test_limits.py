@@ -11,6 +11,10 @@ from contextlib import contextmanager
 import pytest
 from helpers import one_line_error, run_cli
 
+import evolve
+from evolve.core import memory
+from evolve.core.memory import GIB
+from evolve.envs import describe
 from evolve.errors import UsageError
 from evolve.evaluation import ray_start
 from evolve.evaluation.pool import WorkerPool
@@ -92,3 +96,27 @@ def test_a_silent_ray_address_is_refused_within_the_timeout():
         with pytest.raises(UsageError, match="cannot reach a Ray head node there"):
             ray_start.check_head(f"127.0.0.1:{port}", "127.0.0.1", port, timeout=0.5)
     assert time.monotonic() - started < 3
+
+
+def test_a_population_that_cannot_fit_is_exit_2_before_any_run_directory(tmp_path):
+    huge = ("--set", "policy.hidden=[100000, 100000]")  # 150 policies of 10^10 parameters
+    line = one_line_error(run_cli("run", *huge, "--name", "huge", cwd=tmp_path))
+    assert "run.algorithm = 'ga': its population and state need about 28,1" in line
+    assert "policies of 10,000,700,001 parameters" in line and "GiB of memory available" in line
+    assert not (tmp_path / "populations" / "huge").exists()
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"run.algorithm": "ars", "ars.directions": 10**8},  # 5 parameters, but 2 x 10^9 episodes
+        {"run.algorithm": "cma-es", "cma-es.covariance": "full", "policy.hidden": [2000]},
+        {"ga.pop_size": 10**7, "policy.hidden": [64]},
+    ],
+)
+def test_the_estimate_counts_candidates_state_and_rollouts(overrides):
+    cfg = evolve.make_config(None, overrides)
+    info = describe(cfg.env.id)
+    memory.check_fits(evolve.make_config(None), info, available=GIB)  # the preset fits in 1 GiB
+    with pytest.raises(UsageError, match="more than the 1.0 GiB of memory available"):
+        memory.check_fits(cfg, info, available=GIB)

@@ -99,6 +99,11 @@ class ARS(AntitheticSearch[ARSSettings]):
     Settings = ARSSettings
     config_defaults: ClassVar[dict[str, dict[str, Any]]] = {"policy": {"hidden": []}}
 
+    @classmethod
+    def population_size(cls, settings: ARSSettings, n_params: int) -> int:
+        """2N: each direction, added and subtracted."""
+        return 2 * settings.directions
+
     def __init__(
         self, settings: ARSSettings, representation: "ParameterVectors", rng: np.random.Generator
     ) -> None:

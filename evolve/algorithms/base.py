@@ -25,6 +25,9 @@ if TYPE_CHECKING:
 
 Record = Sequence[object]
 S = TypeVar("S")  # the algorithm's settings: its config section's dataclass
+#: Bytes a candidate's parameter takes, roughly: float64 in the population and its offspring, and
+#: float32 in the batch the workers are sent.
+BYTES_PER_PARAMETER = 8 + 8 + 4
 
 
 class Algorithm(ABC, Generic[S]):
@@ -61,6 +64,20 @@ class Algorithm(ABC, Generic[S]):
         from evolve.policies.vectors import ParameterVectors
 
         return ParameterVectors.from_config(cfg, info)
+
+    @classmethod
+    def population_size(cls, settings: Any, n_params: int) -> int:
+        """How many candidates a generation asks (default: `settings.pop_size`, 1 without one)."""
+        return int(getattr(settings, "pop_size", 1))
+
+    @classmethod
+    def memory_bytes(cls, settings: Any, n_params: int) -> int:
+        """Roughly the memory its state and a generation's candidates (and center) take.
+
+        Checked, with what their rollouts take, against the machine's available memory before a
+        run makes its directory (`evolve.core.memory`).
+        """
+        return BYTES_PER_PARAMETER * (cls.population_size(settings, n_params) + 1) * n_params
 
     @classmethod
     def resolve_config(cls, cfg: "Config", info: "EnvInfo", sources: "Sources | None") -> "Config":

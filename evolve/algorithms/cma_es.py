@@ -75,6 +75,11 @@ class CMAESSettings:
         return []
 
 
+def default_lambda(n: int, pop_size: int = 0) -> int:
+    """lambda: `pop_size`, or for 0 the tutorial's 4 + floor(3 ln n)."""
+    return pop_size or 4 + int(3 * math.log(n))
+
+
 @dataclass(frozen=True)
 class Parameters:
     """CMA-ES's strategy parameters for n variables and lambda candidates ([1], Table 1)."""
@@ -93,7 +98,7 @@ class Parameters:
     @classmethod
     def default(cls, n: int, pop_size: int = 0, diagonal: bool = False) -> "Parameters":
         """The tutorial's defaults; for `diagonal`, c1 and cmu scaled by (n + 2) / 3 ([2])."""
-        lam = pop_size or 4 + int(3 * math.log(n))
+        lam = default_lambda(n, pop_size)
         mu = lam // 2
         raw = math.log((lam + 1) / 2) - np.log(np.arange(1, mu + 1))
         weights = raw / raw.sum()
@@ -191,6 +196,19 @@ class CMAES(Algorithm[CMAESSettings]):
 
     name = "cma-es"
     Settings = CMAESSettings
+
+    @classmethod
+    def population_size(cls, settings: CMAESSettings, n_params: int) -> int:
+        """Lambda."""
+        return default_lambda(n_params, settings.pop_size)
+
+    @classmethod
+    def memory_bytes(cls, settings: CMAESSettings, n_params: int) -> int:
+        """The candidates, and a full covariance's C, its eigenvectors and a temporary copy."""
+        full = settings.covariance == "full" or (
+            settings.covariance == "auto" and n_params <= FULL_MAX_PARAMS
+        )
+        return super().memory_bytes(settings, n_params) + (3 * 8 * n_params**2 if full else 0)
 
     def __init__(
         self, settings: CMAESSettings, representation: "ParameterVectors", rng: np.random.Generator

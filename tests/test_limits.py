@@ -12,11 +12,11 @@ import pytest
 from helpers import one_line_error, run_cli
 
 import evolve
-from evolve.core import memory
+from evolve.core import memory, runner
 from evolve.core.memory import GIB
 from evolve.envs import describe
 from evolve.errors import UsageError
-from evolve.evaluation import ray_start
+from evolve.evaluation import Setup, ray_start
 from evolve.evaluation.pool import WorkerPool
 
 
@@ -57,7 +57,7 @@ def test_thousands_of_workers_for_four_individuals_start_four_and_warn(tmp_path)
     args = ("--workers", "3000", "--pop-size", "4", "--generations", "2", "--quiet")
     result = run_cli("run", *args, cwd=tmp_path, timeout=30)
     assert result.returncode == 0, result.stderr
-    assert f"3000 workers on {os.cpu_count()} cores" in result.stderr
+    assert f"evaluation.workers = 3000 on {os.cpu_count()} cores" in result.stderr
 
 
 class _Server(socketserver.ThreadingTCPServer):
@@ -120,3 +120,12 @@ def test_the_estimate_counts_candidates_state_and_rollouts(overrides):
     memory.check_fits(evolve.make_config(None), info, available=GIB)  # the preset fits in 1 GiB
     with pytest.raises(UsageError, match="more than the 1.0 GiB of memory available"):
         memory.check_fits(cfg, info, available=GIB)
+
+
+def test_no_more_workers_than_an_evaluation_can_keep_busy():
+    cfg = evolve.make_config(None, {"ga.pop_size": 4, "evaluation.workers": 3000})
+    setup = Setup.from_config(cfg, describe(cfg.env.id))
+    assert runner.useful_workers(cfg, setup) == 5  # 4 candidates (and a center, for some)
+    blocks = cfg.replace("run", eval_episodes=100, eval_block=10)
+    assert runner.useful_workers(blocks, setup) == 10  # 10 held-out blocks
+    assert runner.useful_workers(cfg.replace("evaluation", workers=2), setup) == 2

@@ -1,10 +1,13 @@
 """Running a resolved config in its run directory: config file, log, evaluator and session."""
 
+import logging
+import os
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
 
 from evolve import __version__
+from evolve.algorithms import ALGORITHMS
 from evolve.config import Config, dumps
 from evolve.core import logs, rundir, store
 from evolve.core.reporters import Reporter
@@ -14,14 +17,39 @@ from evolve.envs import EnvInfo
 from evolve.errors import EnvFault, RunFailure, UsageError
 from evolve.evaluation import Evaluator, Setup
 
+log = logging.getLogger("evolve.runner")
+
+
+def useful_workers(cfg: Config, setup: Setup) -> int:
+    """`evaluation.workers`, but no more than an evaluation can keep busy; warns above the cores.
+
+    That is one per candidate of a generation (and its center), or per held-out block: a Ray
+    started for `--workers 3000` on a population of 4 would otherwise hold 3000 actors.
+    """
+    ev, cls = cfg.evaluation, ALGORITHMS[cfg.run.algorithm]
+    n_params = int(getattr(setup.representation, "n_params", 0))
+    blocks = cfg.run.eval_episodes // cfg.run.eval_block if cfg.run.eval_block else 1
+    useful = min(ev.workers, max(cls.population_size(cfg.algorithm, n_params) + 1, blocks))
+    cores = os.cpu_count() or 1
+    if ev.backend != "serial" and not ev.ray_address and ev.workers > cores:
+        log.warning(
+            "evaluation.workers = %d on %d cores: more than one per core only adds overhead "
+            "(%d used at most: what an evaluation can keep busy)",
+            ev.workers,
+            cores,
+            useful,
+        )
+    return useful
+
 
 def open_evaluator(cfg: Config, info: EnvInfo) -> Evaluator:
     """The evaluator of a resolved config: its workers' setup, backend and chunking."""
     ev = cfg.evaluation
+    setup = Setup.from_config(cfg, info)
     return Evaluator(
-        Setup.from_config(cfg, info),
+        setup,
         ev.backend,
-        ev.workers,
+        useful_workers(cfg, setup),
         ev.chunks_per_worker,
         ev.chunk_timeout,
         ev.retries,

@@ -231,11 +231,6 @@ class Evaluator:
         self.chunk_timeout = chunk_timeout
         self._local: Worker | None = None
         self._pool: Pool | None = None
-        cores = os.cpu_count() or 1
-        if backend != "serial" and not ray_address and workers > cores:
-            log.warning(
-                "%d workers on %d cores: more than one per core only adds overhead", workers, cores
-            )
         if backend == "process":
             self._pool = WorkerPool(workers, _init_worker, (setup,), retries=retries)
         elif backend == "ray":

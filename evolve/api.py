@@ -15,16 +15,17 @@ resolves the config for its env; `run` and `resume` write the run directory, as 
 run by returning False.
 """
 
+import math
 import os
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from evolve.config import Config, Sources, build, load_file, load_source, read_toml, resolve
+from evolve.config import Config, Sources, build, load_source, read_toml, resolve
 from evolve.core import rundir
 from evolve.core.history import Row
 from evolve.core.reporters import Reporter, as_reporter
-from evolve.core.results import Run, load_run
+from evolve.core.results import Run, load_run, saved_config
 from evolve.errors import UsageError
 
 if TYPE_CHECKING:
@@ -103,9 +104,11 @@ def run(
     Returns:
         The run, read back, with its `outcome`.
     """
+    from evolve.core.memory import check_fits
     from evolve.core.runner import execute
 
     cfg, info = _as_config(config)
+    check_fits(cfg, info)  # before the run directory is made
     default = rundir.default_name(cfg.env.id, cfg.run.algorithm, cfg.run.seed)
     run_dir = rundir.create(Path(directory), name, default)
     outcome = execute(cfg, info, run_dir, [as_reporter(r) for r in reporters], stop)
@@ -144,6 +147,7 @@ def resume(
         The run, read back, with its `outcome`.
     """
     from evolve.core.runner import execute
+    from evolve.envs import check_saved_env
 
     run_dir = _run_dir(run)
     path = run_dir / rundir.CONFIG_FILE
@@ -158,7 +162,9 @@ def resume(
     for (section, key), value in changes.items():
         if value is not None:
             sources.set(section, key, value, f"--{key.replace('_', '-')}")
-    cfg, info = resolve(build(sources), sources)
+    saved = build(sources)
+    check_saved_env(saved.env.id, run_dir.name)
+    cfg, info = resolve(saved, sources)
     outcome = execute(cfg, info, run_dir, [as_reporter(r) for r in reporters], stop, resume=True)
     result = load_run(run_dir)
     result.outcome = outcome
@@ -186,8 +192,10 @@ def evaluate(
         What `evolve evaluate --json` prints: `env`, `policy`, `episodes`, `seed`, `mean`,
         `std`, `min`, `max`, `threshold` and `solved` (the mean reaches the env's threshold).
     """
+    import numpy as np
+
     from evolve.core import champion, seeding
-    from evolve.envs import describe, lockstep
+    from evolve.envs import describe, import_env_module, lockstep
     from evolve.evaluation import Setup
     from evolve.evaluation.rollout import play
     from evolve.policies import baselines
@@ -211,7 +219,9 @@ def evaluate(
         label = f"baseline {policy}"
     else:
         run_dir = _run_dir(run)
-        cfg, info = resolve(load_file(run_dir / rundir.CONFIG_FILE))
+        if env is not None:  # named by the user: its module may be imported
+            import_env_module(env)
+        cfg, info = saved_config(run_dir)
         if env is not None and env != cfg.env.id:
             raise UsageError(f"--env {env}: run {run_dir.name} was evolved on {cfg.env.id}")
         best = champion.load(run_dir, Setup.from_config(cfg, info))
@@ -224,18 +234,19 @@ def evaluate(
     if played.failed[0]:
         raise UsageError(f"{label} failed on {info.id}: {played.reasons[0]}")
     returns = played.returns[0]
+    with np.errstate(over="ignore", invalid="ignore"):
+        stats = {name: float(getattr(returns, name)()) for name in ("mean", "std", "min", "max")}
+    if not all(map(math.isfinite, stats.values())):  # finite returns whose sum is not
+        raise UsageError(f"{label} failed on {info.id}: its returns overflow ({stats})")
     threshold = info.reward_threshold
     return {
         "env": info.id,
         "policy": label,
         "episodes": episodes,
         "seed": seed,
-        "mean": float(returns.mean()),
-        "std": float(returns.std()),
-        "min": float(returns.min()),
-        "max": float(returns.max()),
+        **stats,
         "threshold": threshold,
-        "solved": bool(threshold is not None and returns.mean() >= threshold),
+        "solved": bool(threshold is not None and stats["mean"] >= threshold),
     }
 
 

@@ -59,6 +59,8 @@ gym.register("Counter-v0", entry_point=Counter, max_episode_steps=50)
 gym.register("NaNLate-v0", entry_point=Counter, kwargs={"nan_at": 12}, max_episode_steps=50)
 gym.register("Raising-v0", entry_point=Counter, kwargs={"raise_at": 3}, max_episode_steps=50)
 gym.register("Overflowing-v0", entry_point=Counter, kwargs={"reward": 1e308}, max_episode_steps=50)
+# Each episode's return is 1e308, finite; the sum of two is not.
+gym.register("HugeReturns-v0", entry_point=Counter, kwargs={"reward": 5e306}, max_episode_steps=50)
 gym.register(
     "DictObs-v0",
     entry_point=Counter,
@@ -105,3 +107,50 @@ class Faulty(Counter):
 
 
 gym.register("Faulty-v0", entry_point=Faulty, max_episode_steps=50)
+
+
+class BadValues(Counter):
+    """Counter whose step `at` returns a value evolve cannot use, by `mode`.
+
+    `shape`: a 3-vector observation; `text`: an observation of strings; `vector_reward`: a
+    reward of shape (2,); `text_reward`: the reward "1"; `huge_int_reward`: 10**400.
+    """
+
+    def __init__(self, mode: str = "shape", at: int = 3):
+        super().__init__(length=20)
+        self.mode, self.at = mode, at
+
+    def step(self, action: Any):
+        obs, reward, terminated, truncated, info = super().step(action)
+        if self.t >= self.at:
+            bad: dict[str, tuple[Any, Any]] = {
+                "shape": (np.zeros(3, dtype=np.float32), reward),
+                "text": (np.array(["a", "b"]), reward),
+                "vector_reward": (obs, np.ones(2)),
+                "text_reward": (obs, "1"),
+                "huge_int_reward": (obs, 10**400),
+            }
+            obs, reward = bad[self.mode]
+        return obs, reward, terminated, truncated, info
+
+
+gym.register("BadValues-v0", entry_point=BadValues, max_episode_steps=50)
+
+
+class Sleepy(Counter):
+    """Counter that sleeps `delay` seconds a step while the file `marker` exists.
+
+    Generations become slow on demand, without changing a single result.
+    """
+
+    def __init__(self, marker: str = "", delay: float = 0.2):
+        super().__init__(length=20)
+        self.marker, self.delay = marker, delay
+
+    def step(self, action: Any):
+        if self.marker and os.path.exists(self.marker):
+            time.sleep(self.delay)
+        return super().step(action)
+
+
+gym.register("Sleepy-v0", entry_point=Sleepy, max_episode_steps=50)

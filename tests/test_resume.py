@@ -3,7 +3,10 @@
 import json
 import os
 import random
+import re
 import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -12,6 +15,7 @@ from helpers import (
     MARKER,
     alive,
     children_of,
+    one_line_error,
     outcome,
     planted_files,
     rows_written,
@@ -274,6 +278,128 @@ def test_a_second_signal_exits_at_once_and_leaves_no_worker(tmp_path):
     os.kill(proc.pid, signal.SIGINT)
     _, stderr = proc.communicate(timeout=10)
     assert proc.returncode == 130
-    assert "finishing this generation" in stderr and "checkpoint written" not in stderr
+    assert "stopping, after a checkpoint" in stderr  # the first one may have finished already
     time.sleep(0.5)
     assert workers and not [w for w in workers if alive(w)]
+
+
+SECOND_SIGNAL = """
+import os, signal
+from evolve.core.signals import GracefulStop
+with GracefulStop() as stop:
+    stop.on_emergency(lambda: print("workers killed", flush=True))
+    os.kill(os.getpid(), signal.SIGINT)
+    print("first one noted", flush=True)
+    os.kill(os.getpid(), signal.SIGINT)
+    print("not reached", flush=True)
+"""
+
+
+def test_a_second_signal_runs_the_emergency_callbacks_and_exits_at_once():
+    result = subprocess.run(
+        [sys.executable, "-c", SECOND_SIGNAL], capture_output=True, text=True, timeout=30
+    )
+    assert result.returncode == 130
+    assert result.stdout.splitlines() == ["first one noted", "workers killed"]
+
+
+def test_resume_to_fewer_generations_than_done_is_refused(tmp_path):
+    six = ["--generations", "6", "--pop-size", "8", "--target", "inf", "--name", "six"]
+    assert run_cli("run", *six, cwd=tmp_path).returncode == 0
+    config = tmp_path / "populations" / "six" / "config.toml"
+    before = config.read_text()
+    line = one_line_error(run_cli("resume", "six", "--generations", "3", cwd=tmp_path))
+    assert line.startswith("evolve: error: --generations 3: run six has already done 6 generations")
+    assert config.read_text() == before
+
+
+def test_resuming_a_solved_run_prints_its_heldout_return(tmp_path):
+    first = run_cli("run", "--name", "s", cwd=tmp_path)  # the preset solves in a few generations
+    assert first.returncode == 0 and first.stdout.startswith("solved"), first.stderr
+    held = re.search(r"last held-out [\d.]+", first.stdout)
+    again = run_cli("resume", "s", cwd=tmp_path)
+    assert again.returncode == 0 and again.stdout.startswith("solved"), again.stderr
+    assert held is not None and held.group(0) in again.stdout
+
+
+def test_a_planted_module_env_is_never_imported_from_a_saved_run(tmp_path):
+    assert run_cli("run", *RUN, "--generations", "2", "--name", "R", cwd=tmp_path).returncode == 0
+    run_dir = tmp_path / "populations" / "R"
+    config = run_dir / "config.toml"
+    config.write_text(
+        config.read_text().replace('id = "CartPole-v1"', 'id = "populations.R.payload:CartPole-v1"')
+    )
+    pwned = tmp_path / "pwned"
+    (run_dir / "payload.py").write_text(f"open({str(pwned)!r}, 'w').close()\n")
+    for command in (["evaluate", "R"], ["resume", "R"], ["replay", "R", "--out", "R.gif"]):
+        line = one_line_error(run_cli(*command, cwd=tmp_path))
+        assert "needs module 'populations.R.payload'" in line
+        assert "add --env-module populations.R.payload" in line
+    assert run_cli("list", cwd=tmp_path).returncode == 0
+    assert run_cli("plot", "R", "--out", "R.png", cwd=tmp_path).returncode == 0
+    for call in (evolve.load_run, evolve.evaluate, evolve.resume):
+        with pytest.raises(evolve.UsageError, match="needs module 'populations.R.payload'"):
+            call(run_dir)
+    assert not pwned.exists()
+    named = ["--env-module", "populations.R.payload"]  # the user trusts it: it runs
+    assert run_cli("evaluate", "R", "--episodes", "2", *named, cwd=tmp_path).returncode == 0
+    assert pwned.exists()
+
+
+SLEEPY = [
+    "--env",
+    "fake_envs:Sleepy-v0",
+    "--generations",
+    "6",
+    "--pop-size",
+    "6",
+    "--episodes",
+    "2",
+    "--target",
+    "inf",
+    "--checkpoint-every",
+    "100",
+    "--set",
+    "run.eval_every=2",
+    "--set",
+    "run.eval_episodes=2",
+]
+
+
+def sleepy(marker):
+    return [*SLEEPY, "--set", f"env.kwargs.marker='{marker}'"]
+
+
+@pytest.fixture(scope="module")
+def sleepy_straight(tmp_path_factory):
+    home = tmp_path_factory.mktemp("sleepy")
+    result = run_cli("run", *sleepy(home / "never"), "--name", "z", cwd=home)
+    assert result.returncode == 0, result.stderr
+    return outcome(home / "populations" / "z")
+
+
+@pytest.mark.parametrize(
+    "backend, sig, code", [("process", signal.SIGINT, 130), ("serial", signal.SIGTERM, 143)]
+)
+def test_a_signal_mid_generation_stops_at_once_and_resume_equals_straight(
+    tmp_path, sleepy_straight, backend, sig, code
+):
+    marker, run_dir = tmp_path / "slow", tmp_path / "populations" / "z"
+    args = ("--backend", backend, "--workers", "2", "--name", "z")
+    proc = start_cli("run", *sleepy(marker), *args, cwd=tmp_path)
+    try:
+        wait_for_rows(run_dir, 3, proc)
+        marker.touch()  # from now on a generation takes over 20 s
+        time.sleep(0.5)
+        sent = time.monotonic()
+        proc.send_signal(sig)
+        _, stderr = proc.communicate(timeout=15)
+    finally:
+        proc.kill()
+    assert proc.returncode == code and time.monotonic() - sent < 5, stderr
+    rows = rows_written(run_dir)
+    assert rows < 6 and checkpoint.saved(run_dir)[0] == checkpoint.path_for(run_dir, rows)
+    marker.unlink()
+    resumed = run_cli("resume", "z", "--env-module", "fake_envs", "--workers", "1", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert outcome(run_dir) == sleepy_straight

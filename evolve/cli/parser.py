@@ -7,6 +7,7 @@ once; each command's handler (`commands`, `plot`) imports what it needs when it 
 from __future__ import annotations
 
 import argparse
+import re
 
 from evolve import __version__
 from evolve.algorithms import ALGORITHMS
@@ -47,6 +48,15 @@ HANDLERS = {
 
 
 class _Parser(argparse.ArgumentParser):
+    """Errors as one line; `-1e9`, `-.5` or `-inf` after a flag are its value, not a flag."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # argparse's own pattern knows only -N and -N.N (no option of ours looks like a number)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)(e[-+]?\d+)?$|^-inf(inity)?$", re.IGNORECASE
+        )
+
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message}\n")
 
@@ -58,6 +68,14 @@ def algorithm_flags() -> dict[str, tuple[str, str]]:
         for flag in entry.flags:
             flags[flag.name.lstrip("-").replace("-", "_")] = (name, flag.key)
     return flags
+
+
+def _env_module_flag(command: argparse.ArgumentParser) -> None:
+    command.add_argument(
+        "--env-module",
+        metavar="MODULE",
+        help="import MODULE for a run on a MODULE:Id env (a saved run never imports it itself)",
+    )
 
 
 def _run_parser(commands: argparse._SubParsersAction[Any]) -> None:
@@ -103,6 +121,7 @@ def _other_parsers(commands: argparse._SubParsersAction[Any]) -> None:
     ev.add_argument("--episodes", type=int, default=100)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
+    _env_module_flag(ev)
     ev.add_argument("--dir", default="populations", help="populations directory")
 
     resume = commands.add_parser("resume", help="continue a saved run from its newest checkpoint")
@@ -111,6 +130,7 @@ def _other_parsers(commands: argparse._SubParsersAction[Any]) -> None:
     resume.add_argument("--workers", type=int)
     resume.add_argument("--backend", choices=BACKENDS)
     resume.add_argument("--ray-address", metavar="HOST:PORT", help="join this Ray cluster")
+    _env_module_flag(resume)
     resume.add_argument("--dir", default="populations", help="populations directory")
     resume.add_argument("--quiet", action="store_true", help="no progress lines")
 
@@ -180,6 +200,7 @@ def _plot_parsers(commands: argparse._SubParsersAction[Any]) -> None:
     rep.add_argument(
         "--fps", type=float, metavar="N", help="frames per second (default: the env's own)"
     )
+    _env_module_flag(rep)
     rep.add_argument("--dir", default="populations", help="populations directory")
 
 

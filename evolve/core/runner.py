@@ -1,10 +1,13 @@
 """Running a resolved config in its run directory: config file, log, evaluator and session."""
 
+import logging
+import os
 import traceback
 from collections.abc import Sequence
 from pathlib import Path
 
 from evolve import __version__
+from evolve.algorithms import ALGORITHMS
 from evolve.config import Config, dumps
 from evolve.core import logs, rundir, store
 from evolve.core.reporters import Reporter
@@ -15,14 +18,39 @@ from evolve.envs.lockstep import stepping
 from evolve.errors import EnvFault, RunFailure, UsageError
 from evolve.evaluation import Evaluator, Setup
 
+log = logging.getLogger("evolve.runner")
+
+
+def useful_workers(cfg: Config, setup: Setup) -> int:
+    """`evaluation.workers`, but no more than an evaluation can keep busy; warns above the cores.
+
+    That is one per candidate of a generation (and its center), or per held-out block: a Ray
+    started for `--workers 3000` on a population of 4 would otherwise hold 3000 actors.
+    """
+    ev, cls = cfg.evaluation, ALGORITHMS[cfg.run.algorithm]
+    n_params = int(getattr(setup.representation, "n_params", 0))
+    blocks = cfg.run.eval_episodes // cfg.run.eval_block if cfg.run.eval_block else 1
+    useful = min(ev.workers, max(cls.population_size(cfg.algorithm, n_params) + 1, blocks))
+    cores = os.cpu_count() or 1
+    if ev.backend != "serial" and not ev.ray_address and ev.workers > cores:
+        log.warning(
+            "evaluation.workers = %d on %d cores: more than one per core only adds overhead "
+            "(%d used at most: what an evaluation can keep busy)",
+            ev.workers,
+            cores,
+            useful,
+        )
+    return useful
+
 
 def open_evaluator(cfg: Config, info: EnvInfo) -> Evaluator:
     """The evaluator of a resolved config: its workers' setup, backend and chunking."""
     ev = cfg.evaluation
+    setup = Setup.from_config(cfg, info)
     return Evaluator(
-        Setup.from_config(cfg, info),
+        setup,
         ev.backend,
-        ev.workers,
+        useful_workers(cfg, setup),
         ev.chunks_per_worker,
         ev.chunk_timeout,
         ev.retries,
@@ -40,10 +68,12 @@ def execute(
 ) -> Outcome:
     """Run (or resume) a resolved config in its run directory, until the session stops.
 
-    Writes `config.toml`, logs to `run.log` (the workers' records included), starts the
-    evaluator's workers for the whole session and stops them at the end, whatever happens.
+    Writes `config.toml` (on a resume, once its checkpoint is restored), logs to `run.log` (the
+    workers' records included), starts the evaluator's workers for the whole session and stops
+    them at the end, whatever happens.
     """
-    store.atomic_write(run_dir / rundir.CONFIG_FILE, dumps(cfg).encode())
+    if not resume:
+        store.atomic_write(run_dir / rundir.CONFIG_FILE, dumps(cfg).encode())
     with logs.run_log(run_dir) as logger:
         logger.info(
             "evolve %s: %s %s of %s with %s",
@@ -60,7 +90,8 @@ def execute(
                     stop.on_emergency(evaluator.kill)
                 session = Session(cfg, run_dir, evaluator, reporters, stop)
                 if resume:
-                    session.resume()
+                    session.resume()  # refuses a limit below what is done: config.toml stays
+                    store.atomic_write(run_dir / rundir.CONFIG_FILE, dumps(cfg).encode())
                 return session.run()
         except EnvFault as fault:
             logger.error("%s\n%s", fault, fault.traceback_text)

@@ -12,11 +12,13 @@ for an algorithm that does not keep the best (`keeps_best_champion = False`), th
 It is saved with the observation filter it was evaluated with.
 """
 
+import copy
+import json
 import logging
 import math
 import time
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,8 +33,8 @@ from evolve.core import checkpoint, history, rundir, seeding, store
 from evolve.core.checkpoint import Progress
 from evolve.core.history import CsvAppender, HistoryWriter, Row, statistics
 from evolve.core.reporters import Reporter
-from evolve.core.signals import GracefulStop
-from evolve.errors import RunFailure
+from evolve.core.signals import GenerationAbandoned, GracefulStop
+from evolve.errors import RunFailure, UsageError
 from evolve.evaluation import Evaluation, Evaluator, PlayOptions
 from evolve.policies.normalization import ObsFilter, ObsStats
 
@@ -57,7 +59,8 @@ class Outcome:
         seconds: wall-clock seconds in all, resumes included.
         eval_seconds: of `seconds`, those the held-out evaluations took.
         champion_fitness: the champion's training fitness.
-        eval_return: the last held-out return measured in this session (None: none was).
+        eval_return: the held-out return of the last generation (None: not measured); of the
+            champion, for a resumed run that had no generation left to run.
         reason: why it stopped: `SOLVED`, `GENERATION_LIMIT`, `STEP_BUDGET`, `INTERRUPTED` (a
             signal) or `STOPPED` (a reporter).
     """
@@ -74,6 +77,29 @@ class Outcome:
     def solved(self) -> bool:
         """Whether the held-out return reached the target."""
         return self.reason == SOLVED
+
+
+@dataclass
+class Snapshot:
+    """A generation's checkpoint in memory: taken at its start, restored if a signal drops it.
+
+    Copies of the session's progress and of the algorithm's state (as a checkpoint holds it),
+    since the generation goes on to change both.
+    """
+
+    progress: Progress
+    arrays: dict[str, np.ndarray]
+    meta: dict[str, Any]
+
+    @classmethod
+    def take(cls, progress: Progress, algorithm: "Algorithm[Any]") -> "Snapshot":
+        """The snapshot of now."""
+        arrays, meta = algorithm.state()
+        return cls(
+            copy.deepcopy(progress),
+            {k: np.array(v, copy=True) for k, v in arrays.items()},
+            json.loads(json.dumps(meta)),
+        )
 
 
 def generation_inputs(
@@ -134,6 +160,12 @@ class Session:
     def resume(self) -> None:
         """Continue from the newest intact checkpoint (the records beyond it are dropped)."""
         self.progress = checkpoint.restore_latest(self.run_dir, self.algorithm)
+        done, limit = self.progress.generation, self.config.run.generations
+        if limit < done:
+            raise UsageError(
+                f"--generations {limit}: run {self.run_dir.name} has already done {done} "
+                "generations (resume continues to a later one)"
+            )
         if self.config.policy.normalize_obs and self.progress.obs_stats is None:
             raise RunFailure(
                 f"run {self.run_dir.name}: its checkpoint has no observation statistics"
@@ -168,8 +200,15 @@ class Session:
         label = f"generation {generation} held-out evaluation"
         options = PlayOptions(obs_filter=ObsFilter.from_arrays(champion, self.obs_dim))
         blocks = np.array(seeds, dtype=np.int64).reshape(-1, size)
-        result = self.evaluator.evaluate(batch, blocks, options, label)
-        return math.nan if result.failed.any() else float(result.returns.ravel().mean())
+        with self._abandonable():
+            result = self.evaluator.evaluate(batch, blocks, options, label)
+        with np.errstate(over="ignore", invalid="ignore"):
+            mean = math.nan if result.failed.any() else float(result.returns.ravel().mean())
+        if not math.isfinite(mean):  # NaN/inf met, or finite returns whose sum is not
+            why = next(iter(result.reasons.values()), "the mean return overflowed")
+            log.warning("%s of the champion failed on %s: %s", label, self.config.env.id, why)
+            return math.nan
+        return mean
 
     def _update_champion(
         self, generation: int, batch: Any, offset: int, fitness: np.ndarray
@@ -215,7 +254,8 @@ class Session:
                 reporter.evaluation_progress(generation, done, chunks, env_steps)
 
         label = f"generation {generation}"
-        result = self.evaluator.evaluate(batch, seeds, options, label, progress)
+        with self._abandonable():
+            result = self.evaluator.evaluate(batch, seeds, options, label, progress)
         for index, reason in sorted(result.reasons.items()):
             who = f"individual {index}" if index < asked else "the center"
             log.warning(
@@ -284,7 +324,7 @@ class Session:
         }
         writers: list[CsvAppender] = [history_out, *records.values()]
         started, seconds_before = time.perf_counter(), p.seconds
-        eval_return: float | None = None
+        eval_return = p.champion_eval_return  # a resumed run that is already over keeps its own
         reason = ""
         try:
             if p.generation == 0 and not checkpoint.saved(self.run_dir):
@@ -294,7 +334,16 @@ class Session:
             while not reason and not p.finished and p.generation < run.generations:
                 for reporter in self.reporters:
                     reporter.start_generation(p.generation)
-                row = self._generation(p.generation, started, seconds_before)
+                before = Snapshot.take(p, self.algorithm)  # the checkpoint of this generation
+                try:
+                    row = self._generation(p.generation, started, seconds_before)
+                except GenerationAbandoned:
+                    p = self.progress = before.progress
+                    self.algorithm.restore(before.arrays, before.meta)
+                    reason = INTERRUPTED
+                    self._checkpoint(writers)
+                    log.info("%s during generation %d: it is dropped", reason, p.generation)
+                    break
                 with self._writing(rundir.HISTORY_FILE):
                     history_out.write(row, self.algorithm.history_values())
                     for name, rows in self.algorithm.records().items():
@@ -352,6 +401,10 @@ class Session:
                 self.run_dir, self.progress, self.algorithm, self.config.run.keep_checkpoints
             )
         log.debug("checkpoint %s", path.name)
+
+    def _abandonable(self) -> AbstractContextManager[None]:
+        """A block (an evaluation) that a stop signal abandons at once."""
+        return nullcontext() if self.stop is None else self.stop.abandonable()
 
     def _save_champion(self) -> None:
         p = self.progress

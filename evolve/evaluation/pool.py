@@ -25,6 +25,7 @@ from evolve.errors import RunFailure
 
 log = logging.getLogger("evolve.evaluation.pool")
 T = TypeVar("T")  # what a task returns
+MAX_WAIT = 3600.0  # seconds of one wait for results; a longer deadline is waited for in several
 
 
 class TaskLost(RunFailure):
@@ -78,7 +79,11 @@ def _describe_exit(process: BaseProcess) -> str:
 
 
 class WorkerPool:
-    """A fixed number of forked workers, each built once by `initializer(*initargs)`."""
+    """Up to `workers` forked workers, each built once by `initializer(*initargs)`.
+
+    A worker is started when a `map` has a task for it, so a pool never holds more workers than
+    the largest map had tasks (`--workers 3000` on a population of 4 starts 4).
+    """
 
     def __init__(
         self,
@@ -90,7 +95,8 @@ class WorkerPool:
         self._context = multiprocessing.get_context("fork")
         self._initializer, self._initargs = initializer, initargs
         self.retries = retries
-        self._slots = [self._start() for _ in range(workers)]
+        self.size = workers
+        self._slots: list[_Slot] = []
 
     def _start(self) -> _Slot:
         parent_conn, child_conn = self._context.Pipe()
@@ -129,13 +135,16 @@ class WorkerPool:
         pending = deque(range(len(tasks)))
         attempts = [0] * len(tasks)
         done = 0
+        while len(self._slots) < min(self.size, len(tasks)):
+            self._slots.append(self._start())
         while done < len(tasks):
             for i, slot in enumerate(self._slots):
                 if slot.task is None and pending:
                     self._give(i, pending.popleft(), fn, tasks)
             busy = [i for i, s in enumerate(self._slots) if s.task is not None]
             now = time.monotonic()
-            timeout = max(0.0, min(self._slots[i].started + deadline for i in busy) - now)
+            wake = min(self._slots[i].started + deadline for i in busy)
+            timeout = min(max(0.0, wake - now), MAX_WAIT)  # longer overflows the wait call
             ready = set(
                 wait(
                     [self._slots[i].conn for i in busy]

@@ -34,7 +34,6 @@ import logging
 import os
 import re
 import signal
-import socket
 import threading
 import time
 from collections import deque
@@ -44,6 +43,7 @@ from dataclasses import dataclass
 from typing import Any, TypeVar, cast
 
 from evolve.errors import RunFailure, UsageError
+from evolve.evaluation import ray_start
 from evolve.evaluation.pool import TaskLost
 
 log = logging.getLogger("evolve.ray")
@@ -53,7 +53,6 @@ LOOPBACK_HOSTS = frozenset({"127.0.0.1", "localhost", "::1"})
 LOCAL_ONLY_VAR = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"  # "0": Ray's local-only mode (loopback)
 AUTH_MODE_VAR = "RAY_AUTH_MODE"
 PING_INTERVAL = 0.5  # seconds between readiness checks of an actor that is being restarted
-CONNECT_TIMEOUT = 10.0  # seconds to reach a cluster's address before handing it to ray.init
 MIN_WAIT_FOR_WORKERS = 120.0  # seconds with no actor ready before giving up (at least)
 STARTUP_WAIT = 60.0  # seconds to wait for every actor to be built before the first task
 
@@ -163,6 +162,21 @@ def _describe(exc: BaseException) -> str:
     return f"Ray worker lost ({type(exc).__name__}: {text})"
 
 
+def _unmasked(call: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+    """`call(*args, **kwargs)`, a Ray call that waits, re-raising a signal handler's interrupt.
+
+    Ray's Cython waits turn an exception raised by a signal handler while they wait (Ctrl-C's
+    `KeyboardInterrupt`, the session's `GenerationAbandoned`) into a `SystemError` caused by it.
+    """
+    try:
+        return call(*args, **kwargs)
+    except SystemError as exc:
+        cause = exc.__cause__
+        if cause is not None and not isinstance(cause, Exception):
+            raise cause from None
+        raise
+
+
 @contextmanager
 def _environment(values: dict[str, str | None]) -> Iterator[None]:
     """Set (or, for None, keep) environment variables for the block, then put back what was there."""
@@ -181,15 +195,22 @@ def _environment(values: dict[str, str | None]) -> Iterator[None]:
 
 
 @contextmanager
-def _signal_handlers_kept() -> Iterator[None]:
-    """`ray.init` installs its own SIGTERM handler: keep the caller's SIGINT and SIGTERM ones."""
+def _signal_handlers_kept(ray: Any) -> Iterator[None]:
+    """Keep the caller's SIGINT and SIGTERM handlers through `ray.init`.
+
+    Ray installs a SIGTERM handler of its own as it starts, which exits with code 15 at once (no
+    checkpoint, no message): it is not let to, and whatever else changes them is undone.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    utils = ray._private.utils
+    install, utils.set_sigterm_handler = utils.set_sigterm_handler, lambda handler: None
     try:
         yield
     finally:
+        utils.set_sigterm_handler = install
         for signum, handler in saved.items():
             if handler is not None:
                 signal.signal(signum, handler)
@@ -231,13 +252,13 @@ class RayPool:
         self._saved_print: Any = None
         loopback = not address or split_address(address)[0] in LOOPBACK_HOSTS
         if address:
-            self._check_reachable(address)
+            ray_start.check_head(address, *split_address(address))
         env: dict[str, str | None] = {
             AUTH_MODE_VAR: None if AUTH_MODE_VAR in os.environ else "token",
             LOCAL_ONLY_VAR: "0" if loopback else None,
         }
         try:
-            with _environment(env):
+            with _environment(env), ray_start.signals_work("Ray was starting"):
                 try:
                     import ray
                 except ImportError as exc:  # imported here, once the environment is set
@@ -252,16 +273,20 @@ class RayPool:
                 else:
                     self._init(workers)
                 self._capture_ray_logs()
-            if self._owns_ray and not address:
-                self._check_loopback()
-            self.workers = workers if not address else int(ray.cluster_resources().get("CPU", 0))
-            if self.workers < 1:
-                raise RunFailure(f"the Ray cluster at {address} has no CPUs")
-            self._actor_class = ray.remote(num_cpus=1, max_restarts=-1, max_task_retries=0)(_Actor)
-            self._initializer, self._initargs = initializer, initargs
-            self._slots = [_Slot(self._new_actor()) for _ in range(self.workers)]
-            self._unavailable_since: float | None = time.monotonic()
-            self._await_actors(STARTUP_WAIT)
+                if self._owns_ray and not address:
+                    self._check_loopback()
+                self.workers = (
+                    workers if not address else int(ray.cluster_resources().get("CPU", 0))
+                )
+                if self.workers < 1:
+                    raise RunFailure(f"the Ray cluster at {address} has no CPUs")
+                self._actor_class = ray.remote(num_cpus=1, max_restarts=-1, max_task_retries=0)(
+                    _Actor
+                )
+                self._initializer, self._initargs = initializer, initargs
+                self._slots = [_Slot(self._new_actor()) for _ in range(self.workers)]
+                self._unavailable_since: float | None = time.monotonic()
+                self._await_actors(STARTUP_WAIT)
         except BaseException:
             self.close()
             raise
@@ -269,22 +294,11 @@ class RayPool:
 
     # -- start-up ---------------------------------------------------------------------------
 
-    @staticmethod
-    def _check_reachable(address: str) -> None:
-        """Fail fast on an address nothing listens on (ray.init would retry for many minutes)."""
-        host, port = split_address(address)
-        try:
-            socket.create_connection((host, port), timeout=CONNECT_TIMEOUT).close()
-        except OSError as exc:
-            raise UsageError(
-                f"evaluation.ray_address = {address!r}: cannot reach a Ray head node there ({exc})"
-            ) from exc
-
     def _init(self, workers: int) -> None:
         ray = self._ray
         common = dict(log_to_driver=False, configure_logging=False, ignore_reinit_error=True)
         try:
-            with _signal_handlers_kept():
+            with _signal_handlers_kept(ray):
                 if self.address:
                     ray.init(address=self.address, **common)
                 else:
@@ -354,7 +368,7 @@ class RayPool:
         for slot in self._slots:
             slot.ping = slot.actor.ready.remote()
         pings = [slot.ping for slot in self._slots]
-        answered = set(self._ray.wait(pings, num_returns=len(pings), timeout=timeout)[0])
+        answered = set(_unmasked(self._ray.wait, pings, num_returns=len(pings), timeout=timeout)[0])
         for slot in self._slots:
             if slot.ping in answered:
                 self._pinged(slot)
@@ -404,7 +418,7 @@ class RayPool:
             wake += [s.ping_at for s in self._slots if not s.ready and s.ping is None]
             timeout = min(max(0.0, min(wake, default=now + 1.0) - now), 1.0)
             if refs:
-                ready = set(ray.wait(refs, num_returns=1, timeout=timeout)[0])
+                ready = set(_unmasked(ray.wait, refs, num_returns=1, timeout=timeout)[0])
             else:
                 time.sleep(timeout)
                 ready = set()
@@ -416,7 +430,7 @@ class RayPool:
                 task = slot.task
                 if slot.ref in ready:
                     try:
-                        ok, value, records = ray.get(slot.ref)
+                        ok, value, records = _unmasked(ray.get, slot.ref)
                     except ray.exceptions.RayTaskError as exc:  # raised around the task itself
                         cause = getattr(exc, "cause", None)
                         raise cause if isinstance(cause, Exception) else exc from None

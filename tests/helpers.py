@@ -137,6 +137,13 @@ class Marker:
 MARKER = "/tmp/evolve-pickle-marker"
 
 
+def signed(header: dict, payload: bytes) -> bytes:
+    """A record file of any header and payload, with the checksum `store.load` expects."""
+    canonical = json.dumps(header, sort_keys=True, separators=(",", ":")).encode()
+    digest = hashlib.sha256(canonical + b"\n" + payload).hexdigest()
+    return json.dumps({**header, "sha256": digest}, sort_keys=True).encode() + b"\n" + payload
+
+
 def planted_files():
     """Files that would run code if anything unpickled them."""
     import pickle  # the test plants a pickle; evolve itself never imports pickle
@@ -146,14 +153,10 @@ def planted_files():
     npz = buffer.getvalue()
     raw = pickle.dumps(Marker())
     honest = store.encode("champion", {"params": np.zeros(1, dtype=np.float32)}, {})
-    header = honest.split(b"\n", 1)[0]
-    meta = json.loads(header)
+    meta = json.loads(honest.split(b"\n", 1)[0])
     meta.pop("sha256")
-    canonical = json.dumps(meta, sort_keys=True, separators=(",", ":")).encode()
-    meta["sha256"] = hashlib.sha256(canonical + b"\n" + npz).hexdigest()
-    valid_header_object_array = json.dumps(meta, sort_keys=True, separators=(",", ":")).encode()
     return {
         "raw pickle": raw,
         "npz with a pickled object member": npz,
-        "right checksum, object array": valid_header_object_array + b"\n" + npz,
+        "right checksum, object array": signed(meta, npz),
     }

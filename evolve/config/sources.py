@@ -10,7 +10,11 @@ from pathlib import Path
 from typing import Any
 
 from evolve.config.presets import DEFAULT, preset_names, preset_path
+from evolve.core import safe_files
 from evolve.errors import UsageError
+
+MAX_BYTES = 1 << 20
+"""The largest TOML file read (1 MiB; a resolved config is about 1 KiB)."""
 
 
 class Sources:
@@ -52,15 +56,19 @@ class Sources:
         self.set(section, key, value, f"--set {text}")
 
 
-def read_toml(path: Path, label: str | None = None) -> dict[str, Any]:
-    """Parse a TOML file, with errors naming the file."""
+def read_toml(path: Path, label: str | None = None, follow: bool = False) -> dict[str, Any]:
+    """Parse a TOML file, with errors naming the file.
+
+    It must be a regular file of at most `MAX_BYTES`, and a symlink is followed only with
+    `follow` (files the user names; a run directory's `config.toml` is never followed).
+    """
     label = label or str(path)
     try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError as exc:
-        raise UsageError(f"{label}: no such file") from exc
-    except (OSError, UnicodeDecodeError) as exc:
+        text = safe_files.read_bytes(path, MAX_BYTES, follow).decode()
+        return tomllib.loads(text)
+    except safe_files.UnsafeFile as exc:
+        raise UsageError(f"{label}: {'no such file' if exc.missing else exc.problem}") from exc
+    except UnicodeDecodeError as exc:
         raise UsageError(f"{label}: cannot read: {exc}") from exc
     except tomllib.TOMLDecodeError as exc:
         raise UsageError(f"{label}: invalid TOML: {exc}") from exc
@@ -71,13 +79,14 @@ def load_source(source: str | os.PathLike[str] | None) -> Sources:
     sources = Sources()
     source = os.fspath(source) if source is not None else DEFAULT
     if source.endswith(".toml") or os.sep in source or Path(source).is_file():
-        sources.add_table(read_toml(Path(source)), source)
+        sources.add_table(read_toml(Path(source), follow=True), source)
         return sources
     if source not in preset_names():
         raise UsageError(
             f"{source!r} is neither a config file nor a preset (presets: {', '.join(preset_names())})"
         )
-    sources.add_table(read_toml(Path(preset_path(source)), f"preset {source}"), f"preset {source}")
+    preset = Path(preset_path(source))
+    sources.add_table(read_toml(preset, f"preset {source}", follow=True), f"preset {source}")
     return sources
 
 

@@ -2,6 +2,9 @@
 
 Floats are written with `repr`, so a history read back is bit-identical to the one computed; an
 empty cell means "not measured" (e.g. `eval_return` on generations without a held-out evaluation).
+Rows are generations 0, 1, 2, ... in order: a file whose rows are duplicated or out of order (as
+two writers at once would leave it) is refused naming its line, never read or resumed from. The
+file is opened by `safe_files` (a regular file, no symlink, at most `MAX_BYTES`).
 """
 
 import csv
@@ -15,8 +18,12 @@ from typing import TextIO
 
 import numpy as np
 
+from evolve.core import safe_files
 from evolve.core.store import atomic_write
 from evolve.errors import UsageError
+
+MAX_BYTES = 256 << 20
+"""The largest history file read (256 MiB: over a million generations' rows)."""
 
 COLUMNS = (
     "generation",
@@ -90,10 +97,9 @@ class CsvAppender:
     """Appends rows to a CSV file, writing the header first if the file is new; flushes each row."""
 
     def __init__(self, path: Path, header: Sequence[str]) -> None:
-        new = not path.exists() or path.stat().st_size == 0
-        self._file: TextIO = open(path, "a", newline="")
+        self._file: TextIO = safe_files.open_append(path)
         self._csv = csv.writer(self._file)
-        if new:
+        if os.fstat(self._file.fileno()).st_size == 0:
             self._csv.writerow(header)
             self._file.flush()
 
@@ -124,23 +130,38 @@ class HistoryWriter(CsvAppender):
         self.append([*astuple(row), *(values.get(c) for c in self.extra)])
 
 
+def _read(path: Path) -> str:
+    """The complete lines of a history file (a last line without its newline is being written)."""
+    try:
+        text = safe_files.read_bytes(path, MAX_BYTES).decode()
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"{path}: cannot read: {exc}") from exc
+    return text[: text.rfind("\n") + 1]
+
+
+def _out_of_sequence(path: Path, line: int, generation: object, expected: int) -> UsageError:
+    return UsageError(
+        f"{path}, line {line}: generation {generation} where {expected} was expected "
+        "(rows duplicated or out of order)"
+    )
+
+
 def read_columns(path: Path, allow_empty: bool = False) -> dict[str, np.ndarray]:
     """Every column of a history file as float64 arrays (NaN for empty cells).
 
     A last line without its newline is still being written and is left out, so a run in progress
-    reads cleanly. A missing file, a foreign header, a cell that is not a number, or (unless
-    `allow_empty`) no row at all is a `UsageError` naming the file.
+    reads cleanly. A missing file, a foreign header, a cell that is not a number, rows that are
+    not generations 0, 1, 2, ... in order, or (unless `allow_empty`) no row at all is a
+    `UsageError` naming the file.
     """
+    if allow_empty and not os.path.lexists(path):
+        return {name: np.zeros(0) for name in COLUMNS}
     try:
-        with open(path, newline="") as f:
-            text = f.read()
-    except FileNotFoundError as exc:
-        if allow_empty:
-            return {name: np.zeros(0) for name in COLUMNS}
-        raise UsageError(f"{path}: missing (no generation has ended yet)") from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UsageError(f"{path}: cannot read: {exc}") from exc
-    complete = text[: text.rfind("\n") + 1]
+        complete = _read(path)
+    except safe_files.UnsafeFile as exc:
+        if exc.missing:
+            raise UsageError(f"{path}: missing (no generation has ended yet)") from exc
+        raise
     reader = csv.DictReader(io.StringIO(complete, newline=""))
     header = reader.fieldnames or []
     missing = [name for name in COLUMNS if name not in header]
@@ -154,6 +175,8 @@ def read_columns(path: Path, allow_empty: bool = False) -> dict[str, np.ndarray]
                 values[name].append(math.nan if cell in ("", None) else float(cell))
             except ValueError as exc:
                 raise UsageError(f"{path}, line {line}: {name} = {cell!r}: not a number") from exc
+        if values["generation"][-1] != line - 2:
+            raise _out_of_sequence(path, line, row.get("generation"), line - 2)
     if not values["generation"] and not allow_empty:
         raise UsageError(f"{path}: no generations recorded yet")
     return {name: np.asarray(column, dtype=np.float64) for name, column in values.items()}
@@ -162,20 +185,21 @@ def read_columns(path: Path, allow_empty: bool = False) -> dict[str, np.ndarray]
 def truncate(path: Path, generations: int, expect_rows: int | None = None) -> None:
     """Keep the header and the rows of generations before `generations`.
 
-    A resume computes the rest again. With `expect_rows`, a file holding fewer such rows is a
-    `UsageError`.
+    A resume computes the rest again. With `expect_rows` (history.csv: one row per generation),
+    the rows kept must be generations 0, 1, 2, ... in order, and at least `expect_rows` of them;
+    otherwise a `UsageError` names the file (and the line). Without it (an algorithm's record
+    file, several rows per generation), a missing file is no row.
     """
-    if not path.exists() and not expect_rows:
+    if not os.path.lexists(path) and not expect_rows:
         return
-    with open(path, newline="") as f:
-        lines = f.read().splitlines(keepends=True)
+    lines = _read(path).splitlines(keepends=True)
     kept = lines[:1]
-    for line in lines[1:]:
-        if not line.endswith("\n"):
-            break  # a row cut short by a crash
+    for number, line in enumerate(lines[1:], start=2):
         cell = line.split(",", 1)[0]
         if not cell.isdigit() or int(cell) >= generations:
             break
+        if expect_rows is not None and int(cell) != number - 2:
+            raise _out_of_sequence(path, number, cell, number - 2)
         kept.append(line)
     if expect_rows is not None and len(kept) - 1 < expect_rows:
         raise UsageError(f"{path}: has fewer than the {expect_rows} rows its checkpoint expects")

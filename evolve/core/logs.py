@@ -2,9 +2,11 @@
 
 Worker processes are forked after the handlers are wrapped by multiprocessing-logging, so their
 records travel through a queue to the main process, which writes them to `run.log`. Warnings also go
-to stderr as one line each.
+to stderr as one line each. `run.log` is opened by `safe_files`: a symlink, FIFO or directory in its
+place is refused (exit 2 naming it), never written through.
 """
 
+import io
 import logging
 import multiprocessing
 import sys
@@ -14,6 +16,7 @@ from pathlib import Path
 
 import multiprocessing_logging
 
+from evolve.core import safe_files
 from evolve.core.rundir import LOG_FILE
 
 _WAKE = "evolve: the run log closes"  # the message of the record that wakes a receiver
@@ -66,6 +69,13 @@ class _Receiver(multiprocessing_logging.MultiProcessingHandler):
         logging.Handler.close(self)
 
 
+class _RunLogHandler(logging.FileHandler):
+    """A `FileHandler` whose file is opened by `safe_files.open_append` (a regular file only)."""
+
+    def _open(self) -> io.TextIOWrapper:
+        return safe_files.open_append(Path(self.baseFilename))
+
+
 class _OneLine(logging.Formatter):
     def format(self, record: logging.LogRecord) -> str:
         return f"{record.levelname.lower()}: {record.getMessage()}"
@@ -77,7 +87,7 @@ def run_log(run_dir: Path) -> Iterator[logging.Logger]:
     logger = logging.getLogger("evolve")
     logger.setLevel(logging.DEBUG)
     logger.propagate = False
-    file_handler = logging.FileHandler(run_dir / LOG_FILE)
+    file_handler = _RunLogHandler(run_dir / LOG_FILE)
     file_handler.setLevel(logging.DEBUG)
     file_handler.setFormatter(
         logging.Formatter("%(asctime)s %(processName)s %(name)s %(levelname)s %(message)s")

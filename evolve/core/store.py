@@ -9,22 +9,35 @@ a truncated, altered or empty file is detected. Arrays are read with `allow_pick
 metadata with `json`: a planted file can never execute code. Every write goes to a temp file in the
 same directory, is fsynced, moved into place with `os.replace`, and the directory is fsynced, so a
 crash at any instant leaves either the old file or the new one.
+
+Reading trusts nothing: the file is opened by `safe_files` (a regular file, no symlink, at most
+`MAX_BYTES`); the JSON must parse (depth and size included) to an object; and the archive is
+checked member by member before any array is built: stored, not compressed (evolve writes no
+compressed member, so nothing can inflate), a plain dtype (numbers, booleans, strings: never
+objects), and a declared shape whose bytes are exactly the member's data. So loading a file
+never takes much more memory than the file's own size.
 """
 
 import hashlib
 import io
 import json
+import math
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from evolve.core import safe_files
 from evolve.core.rundir import CHAMPION_FILE
 from evolve.errors import UsageError
 
 FORMAT_VERSION = 1
+MAX_BYTES = 1 << 30
+"""The largest record file read (1 GiB): far above any run's checkpoint, bounding a planted one."""
+_DTYPE_KINDS = "biufcSU"  # booleans, integers, floats, complex numbers, strings: never objects
 
 
 class CorruptFile(UsageError):
@@ -75,19 +88,65 @@ def save(path: Path, kind: str, arrays: dict[str, np.ndarray], meta: dict[str, A
     atomic_write(path, encode(kind, arrays, meta))
 
 
+def _header(line: bytes) -> Any:
+    """The parsed JSON of a header line, or None if it is not valid JSON."""
+    try:
+        return json.loads(line)
+    except (ValueError, UnicodeDecodeError, RecursionError):  # bad JSON, huge ints, deep nesting
+        return None
+
+
+def _member(path: Path, archive: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.ndarray:
+    """One `.npy` member, checked before its array is built (see the module's docstring)."""
+    where = f"{path}: array {info.filename.removesuffix('.npy')!r}"
+    with archive.open(info) as member:
+        version = np.lib.format.read_magic(member)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(member)
+        elif version == (2, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(member)
+        else:
+            raise ValueError(f"npy format version {version}")
+        if dtype.hasobject or dtype.kind not in _DTYPE_KINDS:
+            raise CorruptFile(f"{where}: dtype {dtype} (evolve stores numbers and strings only)")
+        size = math.prod(shape) * dtype.itemsize  # a Python int: no overflow
+        data = info.file_size - member.tell()
+        if size != data:
+            raise CorruptFile(
+                f"{where}: declares shape {shape} of {dtype} ({size} bytes), holds {data}"
+            )
+        flat = np.frombuffer(member.read(data), dtype=dtype).copy()
+    return flat.reshape(shape, order="F" if fortran else "C")
+
+
+def _arrays(path: Path, payload: bytes) -> dict[str, np.ndarray]:
+    """The arrays of a record's npz archive, each member checked before it is read."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(payload)) as archive:
+            members = archive.infolist()
+            for info in members:
+                if info.compress_type != zipfile.ZIP_STORED:
+                    name = info.filename.removesuffix(".npy")
+                    raise CorruptFile(
+                        f"{path}: array {name!r}: compressed (evolve writes uncompressed arrays only)"
+                    )
+            if sum(info.file_size for info in members) > len(payload):
+                raise CorruptFile(f"{path}: its arrays declare more bytes than the file holds")
+            return {
+                info.filename.removesuffix(".npy"): _member(path, archive, info) for info in members
+            }
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise CorruptFile(f"{path}: unreadable arrays: {exc}") from exc
+
+
 def load(path: Path, kind: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Read and verify a record file; raises `CorruptFile` naming the file and the problem."""
     try:
-        data = path.read_bytes()
-    except FileNotFoundError as exc:
-        raise CorruptFile(f"{path}: missing") from exc
-    except OSError as exc:
-        raise CorruptFile(f"{path}: unreadable: {exc.strerror}") from exc
+        data = safe_files.read_bytes(path, MAX_BYTES)
+    except safe_files.UnsafeFile as exc:
+        raise CorruptFile(str(exc)) from exc
     line, newline, payload = data.partition(b"\n")
-    try:
-        header = json.loads(line) if newline else None
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        header = None
+    header = _header(line) if newline else None
     if not isinstance(header, dict) or header.get("format") != "evolve":
         raise CorruptFile(f"{path}: not an evolve file (empty, truncated or foreign)")
     if header.get("format_version") != FORMAT_VERSION or header.get("kind") != kind:
@@ -98,12 +157,7 @@ def load(path: Path, kind: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     digest = header.pop("sha256", None)
     if hashlib.sha256(_canonical(header) + b"\n" + payload).hexdigest() != digest:
         raise CorruptFile(f"{path}: checksum mismatch (truncated or altered)")
-    try:
-        with np.load(io.BytesIO(payload), allow_pickle=False) as npz:
-            arrays = {name: npz[name] for name in npz.files}
-    except (ValueError, OSError) as exc:
-        raise CorruptFile(f"{path}: unreadable arrays: {exc}") from exc
-    return arrays, header
+    return _arrays(path, payload), header
 
 
 def save_champion(run_dir: Path, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
@@ -114,6 +168,6 @@ def save_champion(run_dir: Path, arrays: dict[str, np.ndarray], meta: dict[str, 
 def load_champion(run_dir: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """The champion's arrays and metadata; `UsageError` when there is none yet."""
     path = run_dir / CHAMPION_FILE
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         raise UsageError(f"run {run_dir.name} has no champion yet ({path} missing)")
     return load(path, "champion")

@@ -310,6 +310,15 @@ def test_a_ray_worker_that_dies_or_hangs_once_is_replaced_and_results_are_identi
     assert_none_left(str(ray_home.base / "tmp"))
 
 
+def holds(pid, path):
+    """Whether process `pid` has `path` open."""
+    try:
+        fds = list(Path(f"/proc/{pid}/fd").iterdir())
+    except OSError:
+        return False
+    return any(os.path.realpath(fd) == str(path.resolve()) for fd in fds)
+
+
 def test_private_ray_listens_on_loopback_only_and_stops_with_the_run(tmp_path, ray_home):
     proc = subprocess.Popen(
         [sys.executable, "-m", "evolve", "run", "--generations", "100000", "--target", "inf"]
@@ -330,6 +339,9 @@ def test_private_ray_listens_on_loopback_only_and_stops_with_the_run(tmp_path, r
             time.sleep(0.1)
         ray_pids = descendants(proc.pid)
         assert len(ray_pids) >= 4, "a GCS, a raylet and two actors at least"
+        lock = tmp_path / "populations" / "long" / "run.lock"
+        assert holds(proc.pid, lock), "the run holds its lock"
+        assert not [pid for pid in ray_pids if holds(pid, lock)], "no Ray process holds it"
         sockets = listening(ray_pids | {proc.pid})
         assert sockets, "Ray's servers should be listening"
         assert {address for address, _ in sockets} == {"127.0.0.1"}, sockets

@@ -1,8 +1,9 @@
 """Run directories: every file name, readable unique names, creation, finding an existing run.
 
 A run directory `populations/NAME/` holds `config.toml` (the resolved config), `history.csv`
-(one row per generation), `champion.evolve`, `checkpoints/gen-NNNNNN.evolve`, `run.log`, and any
-files its algorithm records (`Algorithm.record_files`, e.g. NEAT's `species.csv`).
+(one row per generation), `champion.evolve`, `checkpoints/gen-NNNNNN.evolve`, `run.log`, `run.lock`
+(the writer's lock, `evolve.core.lock`), and any files its algorithm records
+(`Algorithm.record_files`, e.g. NEAT's `species.csv`).
 """
 
 import re
@@ -16,6 +17,7 @@ HISTORY_FILE = "history.csv"
 CHAMPION_FILE = "champion.evolve"
 CHECKPOINTS = "checkpoints"
 LOG_FILE = "run.log"
+LOCK_FILE = "run.lock"
 
 
 def default_name(env_id: str, algorithm: str, seed: int) -> str:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from evolve import __version__
 from evolve.config import Config, dumps
-from evolve.core import logs, rundir, store
+from evolve.core import lock, logs, rundir, store
 from evolve.core.reporters import Reporter
 from evolve.core.session import Outcome, Session
 from evolve.core.signals import GracefulStop
@@ -39,9 +39,22 @@ def execute(
 ) -> Outcome:
     """Run (or resume) a resolved config in its run directory, until the session stops.
 
-    Writes `config.toml`, logs to `run.log` (the workers' records included), starts the
-    evaluator's workers for the whole session and stops them at the end, whatever happens.
+    Holds the run's writer lock throughout (`lock.writing`: a second writer is refused), writes
+    `config.toml`, logs to `run.log` (the workers' records included), starts the evaluator's
+    workers for the whole session and stops them at the end, whatever happens.
     """
+    with lock.writing(run_dir):
+        return _execute(cfg, info, run_dir, reporters, stop, resume)
+
+
+def _execute(
+    cfg: Config,
+    info: EnvInfo,
+    run_dir: Path,
+    reporters: Sequence[Reporter],
+    stop: GracefulStop | None,
+    resume: bool,
+) -> Outcome:
     store.atomic_write(run_dir / rundir.CONFIG_FILE, dumps(cfg).encode())
     with logs.run_log(run_dir) as logger:
         logger.info(

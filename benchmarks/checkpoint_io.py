@@ -49,11 +49,11 @@ def main() -> None:
         run_dir = Path(tmp)
         for _ in range(args.repeats):
             start = time.perf_counter()
-            path = checkpoint.save(run_dir, progress, algo, keep=1)
+            path = checkpoint.save(run_dir, progress, algo, keep=1, config={}, broken=set())
             saves.append(time.perf_counter() - start)
             other = GeneticAlgorithm(settings, vectors, rng)
             start = time.perf_counter()
-            checkpoint.restore_latest(run_dir, other)
+            checkpoint.restore_latest(run_dir, other, config={})
             loads.append(time.perf_counter() - start)
             assert np.array_equal(other.population, algo.population)
         size = path.stat().st_size

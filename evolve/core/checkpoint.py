@@ -8,12 +8,20 @@ run and when a run is interrupted; the newest `run.keep_checkpoints` are kept.
 A checkpoint holds the algorithm's state (its arrays and its RNG state), the champion, the cumulative
 counters (env steps, evaluations, seconds), the observation statistics of a normalising run, and
 the history position (= its generation: the rows of `history.csv` and of the algorithm's record
-files beyond it are dropped on resume and computed again, identically).
+files beyond it are dropped on resume and computed again, identically), and the config its results
+depend on (`pinned`: a resume from it refuses an edited `config.toml`).
+
+A checkpoint is intact when its file verifies (`store.load`), its fields have the types and ranges
+of `_FIELDS`, its generation is its name's and its algorithm the run's. Only intact checkpoints
+count toward `keep`: a broken file is never deleted, never what pushes an intact one out, and is
+named in one warning per session; files numbered above the one just written are not this run's
+line and are left alone (a resume has already warned about them).
 """
 
 import logging
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,7 +29,8 @@ from typing import Any
 import numpy as np
 
 from evolve.algorithms.base import Algorithm
-from evolve.core import store
+from evolve.config.sections import show
+from evolve.core import pinned, store
 from evolve.core.rundir import CHECKPOINTS
 from evolve.errors import UsageError
 from evolve.policies.normalization import ObsStats
@@ -29,6 +38,34 @@ from evolve.policies.normalization import ObsStats
 log = logging.getLogger("evolve.core.checkpoint")
 
 _NAME = re.compile(r"^gen-(\d{6,})\.evolve$")
+_LARGEST = 2**63 - 1
+
+
+def _count(low: int) -> Callable[[Any], bool]:
+    return lambda v: type(v) is int and low <= v <= _LARGEST
+
+
+def _number(v: Any) -> bool:
+    return type(v) in (int, float)
+
+
+_FIELDS: dict[str, tuple[str, Callable[[Any], bool]]] = {
+    "generation": ("an integer >= 0", _count(0)),
+    "env_steps": ("an integer >= 0", _count(0)),
+    "evaluations": ("an integer >= 0", _count(0)),
+    "seconds": ("a finite number >= 0", lambda v: _number(v) and 0 <= v < math.inf),
+    "eval_seconds": ("a finite number >= 0", lambda v: _number(v) and 0 <= v < math.inf),
+    "champion_fitness": ("a number or null", lambda v: v is None or (_number(v) and v == v)),
+    "champion_generation": ("an integer >= -1", _count(-1)),
+    "champion_evaluated": ("true or false", lambda v: type(v) is bool),
+    "champion_eval_return": ("a number or null", lambda v: v is None or _number(v)),
+    "finished": ("a string", lambda v: type(v) is str),
+    "algorithm": ("a string", lambda v: type(v) is str),
+    "algorithm_state": ("an object", lambda v: type(v) is dict),
+    "config": ("an object", lambda v: type(v) is dict),
+}
+"""A checkpoint's fields: what each must be, and the test of it."""
+_SINCE = {"eval_seconds", "config"}  # fields older checkpoints lack
 
 
 @dataclass
@@ -54,8 +91,24 @@ def path_for(run_dir: Path, generation: int) -> Path:
     return run_dir / CHECKPOINTS / f"gen-{generation:06d}.evolve"
 
 
-def save(run_dir: Path, progress: Progress, algorithm: Algorithm, keep: int) -> Path:
-    """Write the checkpoint of `progress` and `algorithm`, then drop all but the newest `keep`."""
+def save(
+    run_dir: Path,
+    progress: Progress,
+    algorithm: Algorithm,
+    keep: int,
+    config: dict[str, Any],
+    broken: set[Path],
+) -> Path:
+    """Write the checkpoint of `progress` and `algorithm`, then keep the newest `keep` intact.
+
+    Args:
+        run_dir: the run directory.
+        progress: the session's counters and champion.
+        algorithm: the algorithm, whose `state()` is saved.
+        keep: how many intact checkpoints to keep, this one included.
+        config: what the run's results depend on (`pinned.record`).
+        broken: broken checkpoints already warned about in this session (updated).
+    """
     arrays, algo_meta = algorithm.state()
     all_arrays = {f"algorithm.{k}": v for k, v in arrays.items()}
     for name, array in (progress.champion or {}).items():
@@ -75,13 +128,38 @@ def save(run_dir: Path, progress: Progress, algorithm: Algorithm, keep: int) -> 
         "finished": progress.finished,
         "algorithm": algorithm.name,
         "algorithm_state": algo_meta,
+        "config": config,
     }
     path = path_for(run_dir, progress.generation)
     path.parent.mkdir(exist_ok=True)
     store.save(path, "checkpoint", all_arrays, meta)
-    for old in saved(run_dir)[keep:]:
-        old.unlink(missing_ok=True)
+    _prune(run_dir, progress.generation, algorithm.name, keep, broken)
     return path
+
+
+def _prune(run_dir: Path, newest: int, algorithm: str, keep: int, broken: set[Path]) -> None:
+    """Delete the intact checkpoints below `newest` but the `keep - 1` newest of them.
+
+    Broken ones are left in place, not counted, and warned about once (`broken` holds those
+    already named); the ones above `newest` are left alone.
+    """
+    kept = 1
+    for path in saved(run_dir):
+        if _generation(path) >= newest:
+            continue
+        try:
+            _, meta = _verified(path)
+            if meta["algorithm"] != algorithm:
+                raise store.CorruptFile(f"{path}: a checkpoint of {meta['algorithm']}")
+        except store.CorruptFile as exc:
+            if path not in broken:
+                log.warning("checkpoint %s; left in place and not counted", exc)
+                broken.add(path)
+            continue
+        if kept < keep:
+            kept += 1
+        else:
+            path.unlink(missing_ok=True)
 
 
 def saved(run_dir: Path) -> list[Path]:
@@ -93,54 +171,84 @@ def saved(run_dir: Path) -> list[Path]:
     return [p for _, p in sorted(found, reverse=True)]
 
 
+def _generation(path: Path) -> int:
+    """The generation a checkpoint's name says it resumes into."""
+    return int(_NAME.match(path.name).group(1))  # type: ignore[union-attr]
+
+
+def _verified(path: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """The arrays and metadata of a checkpoint that verifies, has `_FIELDS` right, fits its name.
+
+    Raises `store.CorruptFile` naming the file and the first problem.
+    """
+    arrays, meta = store.load(path, "checkpoint")
+    for key, (what, valid) in _FIELDS.items():
+        if key not in meta and key in _SINCE:
+            continue
+        if key not in meta:
+            raise store.CorruptFile(f"{path}: incomplete checkpoint (no {key})")
+        if not valid(meta[key]):
+            raise store.CorruptFile(f"{path}: {key} = {show(meta[key])}: must be {what}")
+    if meta["generation"] != _generation(path):
+        raise store.CorruptFile(f"{path}: its generation does not match its name")
+    return arrays, meta
+
+
 def _prefixed(arrays: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:
     return {k.removeprefix(prefix): v for k, v in arrays.items() if k.startswith(prefix)}
 
 
-def _read(path: Path, algorithm: Algorithm) -> Progress:
-    arrays, meta = store.load(path, "checkpoint")
+def _read(path: Path, algorithm: Algorithm, config: dict[str, Any]) -> Progress:
+    """Restore `algorithm` from a checkpoint and return its progress.
+
+    Raises `store.CorruptFile` for a broken one, `UsageError` if `config` is not its record.
+    """
+    arrays, meta = _verified(path)
+    if meta["algorithm"] != algorithm.name:
+        raise store.CorruptFile(
+            f"{path}: a checkpoint of {meta['algorithm']}, not {algorithm.name}"
+        )
+    if "config" in meta:
+        pinned.check(meta["config"], config, path.parent.parent, path)
     try:
-        if meta["algorithm"] != algorithm.name:
-            raise store.CorruptFile(
-                f"{path}: a checkpoint of {meta['algorithm']}, not {algorithm.name}"
-            )
-        champion = _prefixed(arrays, "champion.")
         algorithm.restore(_prefixed(arrays, "algorithm."), meta["algorithm_state"])
         stats = _prefixed(arrays, "obs_stats.")
-        fitness = meta["champion_fitness"]
-        return Progress(
-            generation=int(meta["generation"]),
-            env_steps=int(meta["env_steps"]),
-            evaluations=int(meta["evaluations"]),
-            seconds=float(meta["seconds"]),
-            eval_seconds=float(meta.get("eval_seconds", 0.0)),  # older checkpoints lack it
-            champion=champion or None,
-            champion_fitness=-math.inf if fitness is None else float(fitness),
-            champion_generation=int(meta["champion_generation"]),
-            champion_evaluated=bool(meta["champion_evaluated"]),
-            champion_eval_return=meta["champion_eval_return"],
-            finished=str(meta["finished"]),
-            obs_stats=ObsStats.from_arrays(stats) if stats else None,
-        )
-    except (KeyError, TypeError, ValueError) as exc:
+        obs_stats = ObsStats.from_arrays(stats) if stats else None
+    except (KeyError, TypeError, ValueError, ArithmeticError, IndexError) as exc:
         raise store.CorruptFile(
             f"{path}: incomplete checkpoint ({type(exc).__name__}: {exc})"
         ) from exc
+    fitness = meta["champion_fitness"]
+    return Progress(
+        generation=meta["generation"],
+        env_steps=meta["env_steps"],
+        evaluations=meta["evaluations"],
+        seconds=float(meta["seconds"]),
+        eval_seconds=float(meta.get("eval_seconds", 0.0)),
+        champion=_prefixed(arrays, "champion.") or None,
+        champion_fitness=-math.inf if fitness is None else float(fitness),
+        champion_generation=meta["champion_generation"],
+        champion_evaluated=meta["champion_evaluated"],
+        champion_eval_return=meta["champion_eval_return"],
+        finished=meta["finished"],
+        obs_stats=obs_stats,
+    )
 
 
-def restore_latest(run_dir: Path, algorithm: Algorithm) -> Progress:
+def restore_latest(run_dir: Path, algorithm: Algorithm, config: dict[str, Any]) -> Progress | None:
     """Restore `algorithm` from the newest intact checkpoint and return its progress.
 
-    Broken checkpoints are named in a warning and skipped; with none intact, `UsageError`.
+    Broken checkpoints are named in a warning and skipped; with none intact, `UsageError`. None
+    when the run has no checkpoint at all yet (it stopped before its first was written).
+    `config` is what the resumed run's results depend on (`pinned.record`): a checkpoint
+    recording another is a `UsageError` naming the key.
     """
-    for path in saved(run_dir):
+    paths = saved(run_dir)
+    if not paths:
+        return None
+    for path in paths:
         try:
-            progress = _read(path, algorithm)
+            return _read(path, algorithm, config)
         except store.CorruptFile as exc:
             log.warning("skipping checkpoint %s", exc)
-            continue
-        if progress.generation != int(_NAME.match(path.name).group(1)):  # type: ignore[union-attr]
-            log.warning("skipping checkpoint %s: its generation does not match its name", path)
-            continue
-        return progress
     raise UsageError(f"run {run_dir.name}: no intact checkpoint in {run_dir / CHECKPOINTS}")

@@ -20,20 +20,39 @@ LOG_FILE = "run.log"
 LOCK_FILE = "run.lock"
 
 
+NAME_RULE = "letters, digits, '.', '_' and '-', at most 200, not starting with '.' or '-'"
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]{0,199}")
+
+
+def check_name(name: str) -> str:
+    """`name` if it is a safe run name (`NAME_RULE`); `UsageError` otherwise.
+
+    >>> check_name("cartpole-v1-ga-s0-20261214-101500")
+    'cartpole-v1-ga-s0-20261214-101500'
+    """
+    if not _NAME.fullmatch(name):
+        raise UsageError(f"--name {name!r}: a run name is {NAME_RULE}")
+    return name
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9.-]+", "-", text.lower()).strip("-.") or "x"
+
+
 def default_name(env_id: str, algorithm: str, seed: int) -> str:
-    """`cartpole-v1-ga-s0-20261214-101500`: env, algorithm, seed and start time.
+    """`cartpole-v1-ga-s0-20261214-101500`: env, algorithm, seed and start time, a safe name.
 
     >>> default_name("mymod:My/Env-v2", "ga", 3).startswith("my-env-v2-ga-s3-")
     True
     """
-    env = re.sub(r"[^a-z0-9.-]+", "-", env_id.split(":")[-1].lower()).strip("-")
-    return f"{env}-{algorithm}-s{seed}-{time.strftime('%Y%m%d-%H%M%S')}"
+    env = _slug(env_id.split(":")[-1])
+    return f"{env}-{_slug(algorithm)}-s{seed}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
 def create(parent: Path, name: str | None, default: str) -> Path:
     """Make a new run directory; an explicit name must be free, a default one is made unique."""
-    if name is not None and (not name or "/" in name or name.startswith(".")):
-        raise UsageError(f"--name {name!r}: must be a plain directory name")
+    if name is not None:
+        check_name(name)
     try:
         parent.mkdir(parents=True, exist_ok=True)
         if name is not None:

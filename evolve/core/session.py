@@ -27,7 +27,7 @@ from evolve.algorithms import ALGORITHMS
 from evolve.algorithms.base import Algorithm
 from evolve.algorithms.shaping import ranking
 from evolve.config import Config
-from evolve.core import checkpoint, history, rundir, seeding, store
+from evolve.core import checkpoint, history, pinned, rundir, seeding, store
 from evolve.core.checkpoint import Progress
 from evolve.core.history import CsvAppender, HistoryWriter, Row, statistics
 from evolve.core.reporters import Reporter
@@ -130,10 +130,22 @@ class Session:
         self.progress = Progress(
             obs_stats=ObsStats.empty(self.obs_dim) if config.policy.normalize_obs else None
         )
+        self.pinned = pinned.record(config)  # what the results depend on, in every checkpoint
+        self.broken_checkpoints: set[Path] = set()  # those already warned about
 
     def resume(self) -> None:
-        """Continue from the newest intact checkpoint (the records beyond it are dropped)."""
-        self.progress = checkpoint.restore_latest(self.run_dir, self.algorithm)
+        """Continue from the newest intact checkpoint (the records beyond it are dropped).
+
+        A run with no checkpoint yet (stopped before its first) starts from generation 0, as
+        `run` would have.
+        """
+        restored = checkpoint.restore_latest(self.run_dir, self.algorithm, self.pinned)
+        if restored is None:
+            log.warning(
+                "run %s has no checkpoint yet: starting from generation 0", self.run_dir.name
+            )
+        else:
+            self.progress = restored
         if self.config.policy.normalize_obs and self.progress.obs_stats is None:
             raise RunFailure(
                 f"run {self.run_dir.name}: its checkpoint has no observation statistics"
@@ -349,7 +361,12 @@ class Session:
             for writer in writers:
                 writer.sync()
             path = checkpoint.save(
-                self.run_dir, self.progress, self.algorithm, self.config.run.keep_checkpoints
+                self.run_dir,
+                self.progress,
+                self.algorithm,
+                self.config.run.keep_checkpoints,
+                self.pinned,
+                self.broken_checkpoints,
             )
         log.debug("checkpoint %s", path.name)
 

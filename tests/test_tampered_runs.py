@@ -1,0 +1,270 @@
+"""Run directories changed behind evolve's back: planted, edited, broken or missing files.
+
+Each case is refused with one line naming the file (exit 2), or, for a checkpoint, named in a
+warning and skipped; nothing hangs, follows a symlink, or resumes into a different run.
+"""
+
+import json
+import os
+import shutil
+
+import pytest
+from helpers import one_line_error, outcome, run_cli, signed
+
+from evolve.core import checkpoint, rundir
+
+RUN = [
+    "--generations",
+    "8",
+    "--pop-size",
+    "12",
+    "--episodes",
+    "2",
+    "--target",
+    "inf",
+    "--max-episode-steps",
+    "60",
+    "--checkpoint-every",
+    "2",
+    "--workers",
+    "1",
+    "--set",
+    "run.eval_every=3",
+    "--set",
+    "run.eval_episodes=3",
+]
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    """A run of 8 generations that nothing disturbed: its outcome, and its directory."""
+    home = tmp_path_factory.mktemp("straight")
+    result = run_cli("run", *RUN, "--name", "straight", cwd=home)
+    assert result.returncode == 0, result.stderr
+    run_dir = home / "populations" / "straight"
+    return outcome(run_dir), run_dir
+
+
+def half(tmp_path, name="t", *extra):
+    """A run of the first 4 of the 8 generations (checkpoints at 0, 2 and 4)."""
+    result = run_cli("run", *RUN, "--generations", "4", "--name", name, *extra, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    return tmp_path / "populations" / name
+
+
+def resume(tmp_path, name="t", *extra):
+    return run_cli("resume", name, "--generations", "8", *extra, cwd=tmp_path, timeout=60)
+
+
+# -- pruning counts only intact checkpoints (issue 15, item 2) -------------------------------
+
+
+def test_broken_checkpoints_never_push_intact_ones_out(tmp_path, straight):
+    run_dir = half(tmp_path, "t", "--set", "run.keep_checkpoints=2")
+    planted = {
+        name: run_dir / "checkpoints" / name
+        for name in ("gen-000900.evolve", "gen-000901.evolve", "gen-000001.evolve")
+    }
+    for path in planted.values():
+        path.write_bytes(b"junk\n")
+    resumed = resume(tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    names = [p.name for p in checkpoint.saved(run_dir)]
+    assert names == ["gen-000901.evolve", "gen-000900.evolve", "gen-000008.evolve"] + [
+        "gen-000006.evolve",
+        "gen-000001.evolve",
+    ]
+    assert all(path.read_bytes() == b"junk\n" for path in planted.values()), "left in place"
+    below = [line for line in resumed.stderr.splitlines() if "gen-000001.evolve" in line]
+    assert len(below) == 1 and "left in place and not counted" in below[0], resumed.stderr
+    assert outcome(run_dir) == straight[0]
+    again = run_cli("resume", "t", "--generations", "9", cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+
+
+# -- a malformed newest checkpoint is skipped (item 8) ----------------------------------------
+
+
+def rewrite_header(path, change):
+    header_line, payload = path.read_bytes().split(b"\n", 1)
+    header = json.loads(header_line)
+    header.pop("sha256")
+    change(header)
+    path.write_bytes(signed(header, payload))
+
+
+def nested(path):
+    _, payload = path.read_bytes().split(b"\n", 1)
+    path.write_bytes(
+        b'{"format": "evolve", "x": ' + b"[" * 100_000 + b"]" * 100_000 + b"}\n" + payload
+    )
+
+
+MALFORMED = {
+    "deeply nested JSON": nested,
+    "generation 1e400": lambda p: rewrite_header(p, lambda h: h.update(generation=float("inf"))),
+    "finished an object": lambda p: rewrite_header(p, lambda h: h.update(finished={"a": 1})),
+    "env_steps negative": lambda p: rewrite_header(p, lambda h: h.update(env_steps=-5)),
+    "champion_evaluated a string": lambda p: rewrite_header(
+        p, lambda h: h.update(champion_evaluated="yes")
+    ),
+    "seconds a string": lambda p: rewrite_header(p, lambda h: h.update(seconds="1")),
+    "algorithm_state a list": lambda p: rewrite_header(p, lambda h: h.update(algorithm_state=[])),
+    "rng state of the wrong type": lambda p: rewrite_header(
+        p, lambda h: h["algorithm_state"].update(rng={"bit_generator": 5})
+    ),
+}
+
+
+@pytest.mark.parametrize("damage", sorted(MALFORMED))
+def test_a_malformed_checkpoint_with_a_valid_checksum_is_skipped(tmp_path, straight, damage):
+    run_dir = half(tmp_path)
+    newest = checkpoint.path_for(run_dir, 4)
+    MALFORMED[damage](newest)
+    resumed = resume(tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"skipping checkpoint populations/t/checkpoints/{newest.name}" in resumed.stderr
+    assert outcome(run_dir) == straight[0]
+
+
+# -- resume refuses an edited config.toml (item 5) ----------------------------------------------
+
+
+def edit(run_dir, old, new):
+    path = run_dir / rundir.CONFIG_FILE
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new, 1))
+
+
+@pytest.mark.parametrize(
+    "old, new, key",
+    [
+        ("pop_size = 12", "pop_size = 13", "ga.pop_size = 13"),
+        ("seed = 0", "seed = 1", "run.seed = 1"),
+        ("max_episode_steps = 60", "max_episode_steps = 3", "env.max_episode_steps = 3"),
+        ('activation = "tanh"', 'activation = "relu"', "policy.activation = 'relu'"),
+        ("hidden = [16]", "hidden = [8]", "policy.hidden = [8]"),
+        ('id = "CartPole-v1"', 'id = "Acrobot-v1"', "env.id = 'Acrobot-v1'"),
+        ("episodes = 2", "episodes = 3", "evaluation.episodes = 3"),
+    ],
+)
+def test_an_edited_config_is_refused_naming_the_key_and_both_values(tmp_path, old, new, key):
+    run_dir = half(tmp_path)
+    edit(run_dir, old, new)
+    line = one_line_error(resume(tmp_path))
+    recorded = old.split(" = ")[1].replace('"', "'")
+    assert f"config.toml: {key}, but run t was made with {key.split(' = ')[0]} = {recorded}" in line
+
+
+def test_what_results_do_not_depend_on_may_change_in_config_toml(tmp_path, straight):
+    run_dir = half(tmp_path)
+    edit(run_dir, "workers = 1", "workers = 2")
+    edit(run_dir, "keep_checkpoints = 3", "keep_checkpoints = 4")
+    edit(run_dir, "retries = 2", "retries = 5")
+    resumed = resume(tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert outcome(run_dir) == straight[0]
+
+
+# -- a run with no checkpoint yet resumes from the start (item 10) ---------------------------
+
+
+def test_a_run_killed_before_its_first_checkpoint_resumes_from_the_start(tmp_path, straight):
+    run_dir = tmp_path / "populations" / "t"
+    (run_dir / "checkpoints").mkdir(parents=True)
+    shutil.copy(straight[1] / "config.toml", run_dir / "config.toml")
+    (run_dir / "history.csv").write_text(
+        (straight[1] / "history.csv").read_text().splitlines(keepends=True)[0]
+    )
+    (run_dir / "checkpoints" / ".gen-000000.evolve.x1y2.tmp").write_bytes(b"half a checkpoint")
+    resumed = resume(tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    assert "run t has no checkpoint yet: starting from generation 0" in resumed.stderr
+    assert outcome(run_dir) == straight[0]
+
+
+# -- missing, misplaced and disordered files (item 13) ----------------------------------------
+
+
+def test_a_missing_history_is_exit_2_naming_it(tmp_path):
+    run_dir = half(tmp_path)
+    (run_dir / "history.csv").unlink()
+    assert one_line_error(resume(tmp_path)).endswith("populations/t/history.csv: missing")
+
+
+@pytest.mark.parametrize("name", ["history.csv", "run.log"])
+def test_a_directory_in_place_of_a_file_is_exit_2_naming_it(tmp_path, name):
+    run_dir = half(tmp_path)
+    path = run_dir / name
+    path.unlink()
+    path.mkdir()
+    assert one_line_error(resume(tmp_path)).endswith(f"populations/t/{name}: is a directory")
+
+
+@pytest.mark.parametrize(
+    "rows, line, found, expected",
+    [([0, 1, 1, 2, 3], 4, 1, 2), ([0, 2, 1, 3], 3, 2, 1)],
+    ids=["duplicated", "out of order"],
+)
+def test_disordered_history_rows_are_refused_naming_the_line(tmp_path, rows, line, found, expected):
+    run_dir = half(tmp_path)
+    path = run_dir / "history.csv"
+    header, *lines = path.read_text().splitlines(keepends=True)
+    path.write_text(header + "".join(lines[g] for g in rows))
+    message = (
+        f"populations/t/history.csv, line {line}: generation {found} where {expected} was expected"
+    )
+    assert message in one_line_error(resume(tmp_path))
+    assert message in one_line_error(run_cli("plot", "t", "--out", "t.png", cwd=tmp_path))
+    listed = run_cli("list", "--json", cwd=tmp_path)
+    assert listed.returncode == 0 and message in json.loads(listed.stdout)[0]["problem"]
+
+
+@pytest.mark.parametrize("name", ["a\nb", "a\tb", "a*", "a/b", "a b", ".hidden", "x" * 201, "é"])
+def test_unsafe_run_names_are_refused(tmp_path, name):
+    line = one_line_error(run_cli("run", *RUN, "--name", name, cwd=tmp_path))
+    assert "--name" in line and "letters, digits" in line
+    assert not (tmp_path / "populations").exists() or not list((tmp_path / "populations").iterdir())
+
+
+def test_default_names_are_safe_names():
+    for env_id, algorithm in [("ALE/Pong-v5", "ga"), ("mymod:My Env*-v2", "my algo"), (".x", "ga")]:
+        rundir.check_name(rundir.default_name(env_id, algorithm, 3))
+
+
+# -- files that are not what they seem (item 4) ------------------------------------------------
+
+
+def test_a_symlinked_log_is_not_written_through(tmp_path):
+    run_dir = half(tmp_path)
+    target = tmp_path / "elsewhere.txt"
+    target.write_text("mine\n")
+    (run_dir / "run.log").unlink()
+    os.symlink(target, run_dir / "run.log")
+    assert one_line_error(resume(tmp_path)).endswith(
+        "populations/t/run.log: is a symbolic link (not followed)"
+    )
+    assert target.read_text() == "mine\n"
+
+
+@pytest.mark.parametrize("plant", ["fifo", "/dev/zero"])
+def test_a_fifo_or_device_in_a_run_never_hangs_or_fills_memory(tmp_path, straight, plant):
+    run_dir = half(tmp_path)
+
+    def replace(name):
+        path = run_dir / name
+        path.unlink()
+        os.mkfifo(path) if plant == "fifo" else os.symlink(plant, path)
+
+    replace("champion.evolve")
+    evaluated = run_cli("evaluate", "t", "--episodes", "2", cwd=tmp_path, timeout=60)
+    assert "populations/t/champion.evolve: is" in one_line_error(evaluated)
+    replace(checkpoint.path_for(run_dir, 4).relative_to(run_dir))
+    resumed = resume(tmp_path)
+    assert resumed.returncode == 0 and "skipping checkpoint" in resumed.stderr, resumed.stderr
+    assert outcome(run_dir)[0] == straight[0][0]
+    replace("history.csv")
+    listed = run_cli("list", "--json", cwd=tmp_path, timeout=60)
+    assert listed.returncode == 0 and "history.csv: is" in json.loads(listed.stdout)[0]["problem"]
+    assert "populations/t/history.csv: is" in one_line_error(resume(tmp_path))

@@ -1,6 +1,7 @@
 """NEAT figures: the stack plot is species.csv, the drawing is the compiled champion, CLI and errors."""
 
 import csv
+import os
 import shutil
 
 import numpy as np
@@ -132,6 +133,16 @@ def test_bad_species_files_are_usage_errors(cwd, tmp_path, text, expected):
     run_dir = fake_run(cwd, tmp_path, text)
     with pytest.raises(UsageError, match=expected.replace("(", r"\(").replace(")", r"\)")):
         neat_plots.species_figure(run_dir)
+
+
+@pytest.mark.parametrize(
+    "plant", [os.mkfifo, lambda p: os.symlink("/dev/zero", p)], ids=["fifo", "zero"]
+)
+def test_a_species_file_that_is_not_a_regular_file_is_refused_at_once(cwd, tmp_path, plant):
+    run_dir = fake_run(cwd, tmp_path)
+    plant(run_dir / "species.csv")
+    with pytest.raises(UsageError, match="species.csv: is"):
+        neat_plots.read_species(run_dir)
 
 
 def test_a_half_written_last_line_is_left_out(cwd, tmp_path):

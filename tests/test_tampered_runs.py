@@ -147,6 +147,7 @@ def edit(run_dir, old, new):
         ("hidden = [16]", "hidden = [8]", "policy.hidden = [8]"),
         ('id = "CartPole-v1"', 'id = "Acrobot-v1"', "env.id = 'Acrobot-v1'"),
         ("episodes = 2", "episodes = 3", "evaluation.episodes = 3"),
+        ('algorithm = "ga"', 'algorithm = "random"', "run.algorithm = 'random'"),
     ],
 )
 def test_an_edited_config_is_refused_naming_the_key_and_both_values(tmp_path, old, new, key):
@@ -268,3 +269,11 @@ def test_a_fifo_or_device_in_a_run_never_hangs_or_fills_memory(tmp_path, straigh
     listed = run_cli("list", "--json", cwd=tmp_path, timeout=60)
     assert listed.returncode == 0 and "history.csv: is" in json.loads(listed.stdout)[0]["problem"]
     assert "populations/t/history.csv: is" in one_line_error(resume(tmp_path))
+
+
+def test_a_dangling_symlink_in_a_run_does_not_break_list(tmp_path):
+    run_dir = half(tmp_path)
+    os.symlink(tmp_path / "nowhere", run_dir / "planted")
+    listed = run_cli("list", "--json", cwd=tmp_path, timeout=60)
+    assert listed.returncode == 0, listed.stderr
+    assert json.loads(listed.stdout)[0]["generation"] == 4

@@ -204,12 +204,12 @@ def _read(path: Path, algorithm: Algorithm, config: dict[str, Any]) -> Progress:
     Raises `store.CorruptFile` for a broken one, `UsageError` if `config` is not its record.
     """
     arrays, meta = _verified(path)
+    if "config" in meta:  # first: an edited run.algorithm is named as the edit it is
+        pinned.check(meta["config"], config, path.parent.parent, path)
     if meta["algorithm"] != algorithm.name:
         raise store.CorruptFile(
             f"{path}: a checkpoint of {meta['algorithm']}, not {algorithm.name}"
         )
-    if "config" in meta:
-        pinned.check(meta["config"], config, path.parent.parent, path)
     try:
         algorithm.restore(_prefixed(arrays, "algorithm."), meta["algorithm_state"])
         stats = _prefixed(arrays, "obs_stats.")

@@ -110,7 +110,7 @@ class Summary:
 
 def summarize(run_dir: Path) -> Summary:
     """What `evolve list` shows of a run; never fails, a broken run gets a `problem`."""
-    mtime = max((p.stat().st_mtime for p in run_dir.iterdir()), default=run_dir.stat().st_mtime)
+    mtime = max((p.lstat().st_mtime for p in run_dir.iterdir()), default=run_dir.stat().st_mtime)
     last_change = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(mtime))
     try:
         cfg = config.load_file(run_dir / rundir.CONFIG_FILE)

@@ -31,7 +31,8 @@ from evolve.algorithms.neat.algorithm import SPECIES_COLUMNS, SPECIES_FILE
 from evolve.algorithms.neat.functions import ACTIVATION_NAMES, AGGREGATION_NAMES, CONSTANT_COLUMNS
 from evolve.algorithms.neat.genome import CompiledGenome
 from evolve.config import Config
-from evolve.core import rundir, store
+from evolve.core import rundir, safe_files, store
+from evolve.core.history import MAX_BYTES as CSV_MAX_BYTES
 from evolve.core.results import Run
 from evolve.errors import UsageError
 from evolve.viz.style import LEGEND, PALETTE, SIZE, STYLE, colours, new_figure
@@ -73,16 +74,17 @@ def read_species(run_dir: Path, algorithm: str = "neat") -> SpeciesHistory:
     """Parse `run_dir/species.csv`; `UsageError` for a missing, empty or malformed file."""
     path = run_dir / SPECIES_FILE
     try:
-        with open(path, newline="") as f:
-            text = f.read()
-    except FileNotFoundError as exc:
+        text = safe_files.read_bytes(path, CSV_MAX_BYTES).decode()
+    except safe_files.UnsafeFile as exc:
+        if not exc.missing:
+            raise
         if algorithm != "neat":
             raise UsageError(
                 f"run {run_dir.name} is a {algorithm} run: only NEAT runs have species "
                 f"({path} missing)"
             ) from exc
         raise UsageError(f"{path}: missing (no generation has ended yet)") from exc
-    except (OSError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:
         raise UsageError(f"{path}: cannot read: {exc}") from exc
     complete = text[: text.rfind("\n") + 1]  # a last line without its newline is being written
     reader = csv.reader(io.StringIO(complete, newline=""))

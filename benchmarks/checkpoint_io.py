@@ -49,7 +49,9 @@ def main() -> None:
         run_dir = Path(tmp)
         for _ in range(args.repeats):
             start = time.perf_counter()
-            path = checkpoint.save(run_dir, progress, algo, keep=1, config={}, broken=set())
+            path = checkpoint.save(
+                run_dir, progress, algo, keep=1, config={}, verdicts=checkpoint.Verdicts()
+            )
             saves.append(time.perf_counter() - start)
             other = GeneticAlgorithm(settings, vectors, rng)
             start = time.perf_counter()

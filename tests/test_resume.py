@@ -252,7 +252,7 @@ def test_progress_round_trip_through_a_checkpoint(tmp_path):
         champion_fitness=3.0,
         obs_stats=stats,
     )
-    checkpoint.save(tmp_path, progress, a, keep=3, config={}, broken=set())
+    checkpoint.save(tmp_path, progress, a, keep=3, config={}, verdicts=checkpoint.Verdicts())
     b = ga(99)
     restored = checkpoint.restore_latest(tmp_path, b, config={})
     assert (restored.generation, restored.env_steps, restored.champion_fitness) == (1, 10, 3.0)

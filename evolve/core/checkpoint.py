@@ -3,7 +3,7 @@
 The checkpoint rule: `checkpoints/gen-000010.evolve` is written at the end of generation 9, after
 its history row, and resumes into generation 10. `gen-000000` is the initial state, written before
 generation 0 runs. A checkpoint is written every `run.checkpoint_every` generations, at the end of a
-run and when a run is interrupted; the newest `run.keep_checkpoints` are kept.
+run and when a run is interrupted; the newest `run.keep_checkpoints` intact ones are kept.
 
 A checkpoint holds the algorithm's state (its arrays and its RNG state), the champion, the cumulative
 counters (env steps, evaluations, seconds), the observation statistics of a normalising run, and
@@ -14,7 +14,7 @@ depend on (`pinned`: a resume from it refuses an edited `config.toml`).
 A checkpoint is intact when its file verifies (`store.load`), its fields have the types and ranges
 of `_FIELDS`, its generation is its name's and its algorithm the run's. Only intact checkpoints
 count toward `keep`: a broken file is never deleted, never what pushes an intact one out, and is
-named in one warning per session; files numbered above the one just written are not this run's
+named in one warning (`Verdicts`); files numbered above the one just written are not this run's
 line and are left alone (a resume has already warned about them).
 """
 
@@ -86,6 +86,46 @@ class Progress:
     obs_stats: ObsStats | None = None  # with `policy.normalize_obs`: what training rollouts saw
 
 
+class Verdicts:
+    """What a session has found of its run's checkpoint files: intact, or what is wrong.
+
+    Each verdict holds while the file's inode, size and mtime do, so the pruner reads each file
+    once, not at every checkpoint, and names a broken one in one warning.
+    """
+
+    def __init__(self) -> None:
+        self._found: dict[Path, tuple[tuple[int, int, int], str | None]] = {}
+
+    @staticmethod
+    def _key(path: Path) -> tuple[int, int, int]:
+        info = path.lstat()
+        return info.st_ino, info.st_size, info.st_mtime_ns
+
+    def wrote(self, path: Path) -> None:
+        """Note a checkpoint this session has just written (intact)."""
+        self._found[path] = (self._key(path), None)
+
+    def intact(self, path: Path, algorithm: str) -> bool:
+        """Whether the checkpoint at `path` is intact and `algorithm`'s (a warning if not)."""
+        try:
+            key = self._key(path)
+        except OSError:  # gone since it was listed
+            return False
+        known = self._found.get(path)
+        if known is not None and known[0] == key:
+            return known[1] is None
+        try:
+            _, meta = _verified(path)
+            if meta["algorithm"] != algorithm:
+                raise store.CorruptFile(f"{path}: a checkpoint of {meta['algorithm']}")
+            problem = None
+        except store.CorruptFile as exc:
+            problem = str(exc)
+            log.warning("checkpoint %s; left in place and not counted", problem)
+        self._found[path] = (key, problem)
+        return problem is None
+
+
 def path_for(run_dir: Path, generation: int) -> Path:
     """Where the checkpoint that resumes into `generation` lives."""
     return run_dir / CHECKPOINTS / f"gen-{generation:06d}.evolve"
@@ -97,7 +137,7 @@ def save(
     algorithm: Algorithm,
     keep: int,
     config: dict[str, Any],
-    broken: set[Path],
+    verdicts: Verdicts,
 ) -> Path:
     """Write the checkpoint of `progress` and `algorithm`, then keep the newest `keep` intact.
 
@@ -107,7 +147,7 @@ def save(
         algorithm: the algorithm, whose `state()` is saved.
         keep: how many intact checkpoints to keep, this one included.
         config: what the run's results depend on (`pinned.record`).
-        broken: broken checkpoints already warned about in this session (updated).
+        verdicts: what the session has found of its checkpoint files (updated).
     """
     arrays, algo_meta = algorithm.state()
     all_arrays = {f"algorithm.{k}": v for k, v in arrays.items()}
@@ -133,28 +173,19 @@ def save(
     path = path_for(run_dir, progress.generation)
     path.parent.mkdir(exist_ok=True)
     store.save(path, "checkpoint", all_arrays, meta)
-    _prune(run_dir, progress.generation, algorithm.name, keep, broken)
+    verdicts.wrote(path)
+    _prune(run_dir, progress.generation, algorithm.name, keep, verdicts)
     return path
 
 
-def _prune(run_dir: Path, newest: int, algorithm: str, keep: int, broken: set[Path]) -> None:
+def _prune(run_dir: Path, newest: int, algorithm: str, keep: int, verdicts: Verdicts) -> None:
     """Delete the intact checkpoints below `newest` but the `keep - 1` newest of them.
 
-    Broken ones are left in place, not counted, and warned about once (`broken` holds those
-    already named); the ones above `newest` are left alone.
+    Broken ones are left in place and not counted; the ones above `newest` are left alone.
     """
     kept = 1
     for path in saved(run_dir):
-        if _generation(path) >= newest:
-            continue
-        try:
-            _, meta = _verified(path)
-            if meta["algorithm"] != algorithm:
-                raise store.CorruptFile(f"{path}: a checkpoint of {meta['algorithm']}")
-        except store.CorruptFile as exc:
-            if path not in broken:
-                log.warning("checkpoint %s; left in place and not counted", exc)
-                broken.add(path)
+        if _generation(path) >= newest or not verdicts.intact(path, algorithm):
             continue
         if kept < keep:
             kept += 1

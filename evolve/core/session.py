@@ -131,7 +131,7 @@ class Session:
             obs_stats=ObsStats.empty(self.obs_dim) if config.policy.normalize_obs else None
         )
         self.pinned = pinned.record(config)  # what the results depend on, in every checkpoint
-        self.broken_checkpoints: set[Path] = set()  # those already warned about
+        self.verdicts = checkpoint.Verdicts()  # of the run's checkpoint files
 
     def resume(self) -> None:
         """Continue from the newest intact checkpoint (the records beyond it are dropped).
@@ -366,7 +366,7 @@ class Session:
                 self.algorithm,
                 self.config.run.keep_checkpoints,
                 self.pinned,
-                self.broken_checkpoints,
+                self.verdicts,
             )
         log.debug("checkpoint %s", path.name)
 

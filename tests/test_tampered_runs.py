@@ -4,14 +4,16 @@ Each case is refused with one line naming the file (exit 2), or, for a checkpoin
 warning and skipped; nothing hangs, follows a symlink, or resumes into a different run.
 """
 
+import io
 import json
 import os
 import shutil
 
+import numpy as np
 import pytest
 from helpers import one_line_error, outcome, run_cli, signed
 
-from evolve.core import checkpoint, rundir
+from evolve.core import checkpoint, rundir, store
 
 RUN = [
     "--generations",
@@ -100,7 +102,21 @@ def nested(path):
     )
 
 
+def rewrite_array(path, name, change):
+    arrays, header = store.load(path, "checkpoint")
+    header.pop("sha256", None)
+    buffer = io.BytesIO()
+    np.savez(buffer, **{**arrays, name: change(arrays[name])})
+    path.write_bytes(signed(header, buffer.getvalue()))
+
+
 MALFORMED = {
+    "a population with an extra row": lambda p: rewrite_array(
+        p, "algorithm.population", lambda a: np.concatenate([a, a[:1]])
+    ),
+    "a population of strings": lambda p: rewrite_array(
+        p, "algorithm.population", lambda a: a.astype(str)
+    ),
     "deeply nested JSON": nested,
     "generation 1e400": lambda p: rewrite_header(p, lambda h: h.update(generation=float("inf"))),
     "finished an object": lambda p: rewrite_header(p, lambda h: h.update(finished={"a": 1})),

@@ -47,6 +47,9 @@ class Algorithm(ABC, Generic[S]):
     #: True: the champion is the best contender so far; False: the latest one (the current policy
     #: of a gradient method, whose training returns are sampled and not comparable over time).
     keeps_best_champion: ClassVar[bool] = True
+    #: Whether the arrays of `state()` keep the shapes a fresh instance's have (a resume refuses
+    #: a checkpoint whose arrays do not); False for a state that grows, as NEAT's genomes do.
+    fixed_state_shapes: ClassVar[bool] = True
 
     def __init__(
         self, settings: S, representation: "Representation[Any]", rng: np.random.Generator

@@ -229,6 +229,29 @@ def _prefixed(arrays: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarra
     return {k.removeprefix(prefix): v for k, v in arrays.items() if k.startswith(prefix)}
 
 
+def _check_layout(path: Path, state: dict[str, np.ndarray], algorithm: Algorithm) -> None:
+    """`store.CorruptFile` unless the arrays fit the layout of the run's (fresh) `algorithm`.
+
+    Each must have the kind of values and dimensions of the fresh algorithm's array of its name,
+    and its shape too when the algorithm has `fixed_state_shapes`.
+    """
+    fresh, _ = algorithm.state()
+    for name, array in state.items():
+        expected = fresh.get(name)
+        if expected is None:
+            continue
+        if array.dtype.kind != expected.dtype.kind or array.ndim != expected.ndim:
+            problem = f"{array.dtype} of {array.ndim} dimensions"
+        elif algorithm.fixed_state_shapes and array.shape != expected.shape:
+            problem = f"shape {array.shape}"
+        else:
+            continue
+        raise store.CorruptFile(
+            f"{path}: array algorithm.{name}: {problem}, where this run's layout has "
+            f"{expected.dtype} of shape {expected.shape}"
+        )
+
+
 def _read(path: Path, algorithm: Algorithm, config: dict[str, Any]) -> Progress:
     """Restore `algorithm` from a checkpoint and return its progress.
 
@@ -241,11 +264,13 @@ def _read(path: Path, algorithm: Algorithm, config: dict[str, Any]) -> Progress:
         raise store.CorruptFile(
             f"{path}: a checkpoint of {meta['algorithm']}, not {algorithm.name}"
         )
+    state = _prefixed(arrays, "algorithm.")
+    _check_layout(path, state, algorithm)
     try:
-        algorithm.restore(_prefixed(arrays, "algorithm."), meta["algorithm_state"])
+        algorithm.restore(state, meta["algorithm_state"])
         stats = _prefixed(arrays, "obs_stats.")
         obs_stats = ObsStats.from_arrays(stats) if stats else None
-    except (KeyError, TypeError, ValueError, ArithmeticError, IndexError) as exc:
+    except (KeyError, TypeError, ValueError, ArithmeticError, IndexError, AttributeError) as exc:
         raise store.CorruptFile(
             f"{path}: incomplete checkpoint ({type(exc).__name__}: {exc})"
         ) from exc

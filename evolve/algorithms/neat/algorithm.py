@@ -93,6 +93,7 @@ class NEAT(Algorithm[Any]):  # its settings' dataclass is made from neat-python'
     Settings = NEATSettings
     history_columns: ClassVar[tuple[str, ...]] = ("species",)
     record_files: ClassVar[Mapping[str, tuple[str, ...]]] = {SPECIES_FILE: SPECIES_COLUMNS}
+    fixed_state_shapes: ClassVar[bool] = False  # genomes grow
     representation: CompiledGenomes
 
     def __init__(

@@ -1,14 +1,16 @@
 """NEAT figures: the stack plot is species.csv, the drawing is the compiled champion, CLI and errors."""
 
 import csv
+import io
 import os
 import shutil
 
 import numpy as np
 import pytest
-from helpers import run_cli
+from helpers import run_cli, signed
 from matplotlib.colors import to_hex
 
+import evolve
 from evolve import cli
 from evolve.algorithms.neat import plots as neat_plots
 from evolve.algorithms.neat.functions import ACTIVATION_NAMES, AGGREGATION_NAMES
@@ -280,3 +282,16 @@ def test_cli_misuse_is_one_line_and_exit_2(cwd, monkeypatch, capsys):
         "evolve plot: error: argument --network: not allowed with argument --species"
     )
     assert not (cwd / "plots" / "n+g-species.png").exists()
+
+
+def test_a_champion_whose_arrays_are_not_its_layout_is_a_usage_error(cwd, tmp_path):
+    run_dir = tmp_path / "n"
+    shutil.copytree(cwd / "populations" / "n", run_dir)
+    path = run_dir / "champion.evolve"
+    arrays, header = store.load(path, "champion")
+    header.pop("sha256", None)
+    buffer = io.BytesIO()
+    np.savez(buffer, **{**arrays, "n_inputs": np.array([4, 4])})  # a scalar of the layout
+    path.write_bytes(signed(header, buffer.getvalue()))
+    with pytest.raises(UsageError, match="champion.evolve: "):
+        evolve.evaluate(run_dir, episodes=1)

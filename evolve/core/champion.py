@@ -46,5 +46,5 @@ def load(run_dir: Path, setup: Setup) -> Champion:
         batch = setup.representation.from_champion(arrays)
         obs_filter = ObsFilter.from_arrays(arrays, setup.info.obs_dim)
         return Champion(setup.representation.actor(batch), obs_filter, meta)
-    except (KeyError, ValueError) as exc:
+    except (KeyError, ValueError, TypeError, IndexError) as exc:  # arrays that are not its layout
         raise store.CorruptFile(f"{run_dir / rundir.CHAMPION_FILE}: {exc}") from exc

@@ -287,6 +287,18 @@ def test_a_fifo_or_device_in_a_run_never_hangs_or_fills_memory(tmp_path, straigh
     assert "populations/t/history.csv: is" in one_line_error(resume(tmp_path))
 
 
+@pytest.mark.parametrize("kind", ["file", "symlink"])
+def test_a_checkpoints_folder_that_is_not_one_is_exit_2_and_keeps_the_history(tmp_path, kind):
+    run_dir = half(tmp_path)
+    folder = run_dir / "checkpoints"
+    shutil.move(folder, tmp_path / "moved")
+    folder.write_text("") if kind == "file" else os.symlink(tmp_path / "moved", folder)
+    rows = (run_dir / "history.csv").read_text()
+    line = one_line_error(resume(tmp_path))
+    assert line.endswith("populations/t/checkpoints: not a directory (a symlink or a file)")
+    assert (run_dir / "history.csv").read_text() == rows
+
+
 def test_a_dangling_symlink_in_a_run_does_not_break_list(tmp_path):
     run_dir = half(tmp_path)
     os.symlink(tmp_path / "nowhere", run_dir / "planted")

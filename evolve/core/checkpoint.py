@@ -20,6 +20,7 @@ line and are left alone (a resume has already warned about them).
 
 import logging
 import math
+import os
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -194,10 +195,12 @@ def _prune(run_dir: Path, newest: int, algorithm: str, keep: int, verdicts: Verd
 
 
 def saved(run_dir: Path) -> list[Path]:
-    """Checkpoint files of a run, newest first."""
+    """Checkpoint files of a run, newest first; `UsageError` if `checkpoints` is not a folder."""
     folder = run_dir / CHECKPOINTS
-    if not folder.is_dir():
+    if not os.path.lexists(folder):
         return []
+    if folder.is_symlink() or not folder.is_dir():
+        raise UsageError(f"{folder}: not a directory (a symlink or a file)")
     found = [(int(m.group(1)), p) for p in folder.iterdir() if (m := _NAME.match(p.name))]
     return [p for _, p in sorted(found, reverse=True)]
 

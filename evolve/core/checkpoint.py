@@ -232,20 +232,21 @@ def _prefixed(arrays: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarra
     return {k.removeprefix(prefix): v for k, v in arrays.items() if k.startswith(prefix)}
 
 
-def _check_layout(path: Path, state: dict[str, np.ndarray], algorithm: Algorithm) -> None:
-    """`store.CorruptFile` unless the arrays fit the layout of the run's (fresh) `algorithm`.
+def _check_layout(
+    path: Path, state: dict[str, np.ndarray], fresh: dict[str, np.ndarray], fixed: bool
+) -> None:
+    """`store.CorruptFile` unless the arrays fit `fresh`, the state of the run's fresh algorithm.
 
-    Each must have the kind of values and dimensions of the fresh algorithm's array of its name,
-    and its shape too when the algorithm has `fixed_state_shapes`.
+    Each must have the kind of values and dimensions of the fresh array of its name, and with
+    `fixed` (`Algorithm.fixed_state_shapes`) its shape too.
     """
-    fresh, _ = algorithm.state()
     for name, array in state.items():
         expected = fresh.get(name)
         if expected is None:
             continue
         if array.dtype.kind != expected.dtype.kind or array.ndim != expected.ndim:
             problem = f"{array.dtype} of {array.ndim} dimensions"
-        elif algorithm.fixed_state_shapes and array.shape != expected.shape:
+        elif fixed and array.shape != expected.shape:
             problem = f"shape {array.shape}"
         else:
             continue
@@ -255,10 +256,13 @@ def _check_layout(path: Path, state: dict[str, np.ndarray], algorithm: Algorithm
         )
 
 
-def _read(path: Path, algorithm: Algorithm, config: dict[str, Any]) -> Progress:
+def _read(
+    path: Path, algorithm: Algorithm, config: dict[str, Any], fresh: dict[str, np.ndarray]
+) -> Progress:
     """Restore `algorithm` from a checkpoint and return its progress.
 
-    Raises `store.CorruptFile` for a broken one, `UsageError` if `config` is not its record.
+    `fresh` is the algorithm's state before any restore, the layout the arrays must fit. Raises
+    `store.CorruptFile` for a broken checkpoint, `UsageError` if `config` is not its record.
     """
     arrays, meta = _verified(path)
     if "config" in meta:  # first: an edited run.algorithm is named as the edit it is
@@ -268,7 +272,7 @@ def _read(path: Path, algorithm: Algorithm, config: dict[str, Any]) -> Progress:
             f"{path}: a checkpoint of {meta['algorithm']}, not {algorithm.name}"
         )
     state = _prefixed(arrays, "algorithm.")
-    _check_layout(path, state, algorithm)
+    _check_layout(path, state, fresh, algorithm.fixed_state_shapes)
     try:
         algorithm.restore(state, meta["algorithm_state"])
         stats = _prefixed(arrays, "obs_stats.")
@@ -305,9 +309,10 @@ def restore_latest(run_dir: Path, algorithm: Algorithm, config: dict[str, Any]) 
     paths = saved(run_dir)
     if not paths:
         return None
+    fresh, _ = algorithm.state()  # before a restore that fails half-way can change it
     for path in paths:
         try:
-            return _read(path, algorithm, config)
+            return _read(path, algorithm, config, fresh)
         except store.CorruptFile as exc:
             log.warning("skipping checkpoint %s", exc)
     raise UsageError(f"run {run_dir.name}: no intact checkpoint in {run_dir / CHECKPOINTS}")

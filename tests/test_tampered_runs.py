@@ -236,6 +236,10 @@ def test_disordered_history_rows_are_refused_naming_the_line(tmp_path, rows, lin
     assert message in one_line_error(run_cli("plot", "t", "--out", "t.png", cwd=tmp_path))
     listed = run_cli("list", "--json", cwd=tmp_path)
     assert listed.returncode == 0 and message in json.loads(listed.stdout)[0]["problem"]
+    header, row = run_cli("list", cwd=tmp_path).stdout.splitlines()
+    assert header.split()[-1] == "problem" and row.endswith(
+        message + " (rows duplicated or out of order)"
+    )
 
 
 @pytest.mark.parametrize("name", ["a\nb", "a\tb", "a*", "a/b", "a b", ".hidden", "x" * 201, "é"])

@@ -112,7 +112,8 @@ def listing(args: argparse.Namespace) -> int:
     if not runs:
         print(f"no runs in {args.dir}")
         return 0
-    columns = ("name", "env", "algorithm", "generation", "best", "solved", "last_change")
+    columns: tuple[str, ...] = ("name", "env", "algorithm", "generation", "best", "solved")
+    columns += ("last_change", *(("problem",) if any(r["problem"] for r in runs) else ()))
     table = [columns] + [tuple("" if r[c] is None else str(r[c]) for c in columns) for r in runs]
     widths = [max(len(row[i]) for row in table) for i in range(len(columns))]
     for row in table:

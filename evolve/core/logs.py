@@ -72,8 +72,12 @@ class _Receiver(multiprocessing_logging.MultiProcessingHandler):
 class _RunLogHandler(logging.FileHandler):
     """A `FileHandler` whose file is opened by `safe_files.open_append` (a regular file only)."""
 
+    def __init__(self, path: Path) -> None:
+        self.path = path  # as given (FileHandler keeps it absolute), for the error messages
+        super().__init__(path)
+
     def _open(self) -> io.TextIOWrapper:
-        return safe_files.open_append(Path(self.baseFilename))
+        return safe_files.open_append(self.path)
 
 
 class _OneLine(logging.Formatter):

@@ -309,3 +309,14 @@ def test_a_dangling_symlink_in_a_run_does_not_break_list(tmp_path):
     listed = run_cli("list", "--json", cwd=tmp_path, timeout=60)
     assert listed.returncode == 0, listed.stderr
     assert json.loads(listed.stdout)[0]["generation"] == 4
+
+
+def test_a_config_the_user_names_may_be_a_pipe_but_not_endless(tmp_path):
+    piped = run_cli("run", "/dev/stdin", "--quiet", "--name", "p", cwd=tmp_path, input=PIPED)
+    assert piped.returncode == 0, piped.stderr
+    assert "generations = 1\n" in (tmp_path / "populations" / "p" / "config.toml").read_text()
+    line = one_line_error(run_cli("run", "/dev/zero", "--name", "z", cwd=tmp_path))
+    assert line.endswith("/dev/zero: grew past the 1048576 bytes such a file may hold")
+
+
+PIPED = "[run]\ngenerations = 1\n[ga]\npop_size = 6\n[evaluation]\nworkers = 1\n"

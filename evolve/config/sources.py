@@ -56,15 +56,15 @@ class Sources:
         self.set(section, key, value, f"--set {text}")
 
 
-def read_toml(path: Path, label: str | None = None, follow: bool = False) -> dict[str, Any]:
-    """Parse a TOML file, with errors naming the file.
+def read_toml(path: Path, label: str | None = None, named: bool = False) -> dict[str, Any]:
+    """Parse a TOML file of at most `MAX_BYTES`, with errors naming the file.
 
-    It must be a regular file of at most `MAX_BYTES`, and a symlink is followed only with
-    `follow` (files the user names; a run directory's `config.toml` is never followed).
+    Without `named` (a run directory's `config.toml`) it must be a regular file, not a symlink;
+    a file the user `named` may be a symlink or a pipe (`evolve run <(...)`).
     """
     label = label or str(path)
     try:
-        text = safe_files.read_bytes(path, MAX_BYTES, follow).decode()
+        text = safe_files.read_bytes(path, MAX_BYTES, named).decode()
         return tomllib.loads(text)
     except safe_files.UnsafeFile as exc:
         raise UsageError(f"{label}: {'no such file' if exc.missing else exc.problem}") from exc
@@ -79,14 +79,14 @@ def load_source(source: str | os.PathLike[str] | None) -> Sources:
     sources = Sources()
     source = os.fspath(source) if source is not None else DEFAULT
     if source.endswith(".toml") or os.sep in source or Path(source).is_file():
-        sources.add_table(read_toml(Path(source), follow=True), source)
+        sources.add_table(read_toml(Path(source), named=True), source)
         return sources
     if source not in preset_names():
         raise UsageError(
             f"{source!r} is neither a config file nor a preset (presets: {', '.join(preset_names())})"
         )
     preset = Path(preset_path(source))
-    sources.add_table(read_toml(preset, f"preset {source}", follow=True), f"preset {source}")
+    sources.add_table(read_toml(preset, f"preset {source}", named=True), f"preset {source}")
     return sources
 
 

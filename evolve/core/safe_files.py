@@ -38,31 +38,36 @@ class UnsafeFile(UsageError):
         return self.problem == _REFUSED[errno.ENOENT]
 
 
-def _open(path: Path, flags: int, follow: bool = False) -> int:
-    """A descriptor of the regular file at `path`; `UnsafeFile` naming what it is otherwise."""
-    flags |= os.O_NONBLOCK | os.O_CLOEXEC | (0 if follow else os.O_NOFOLLOW)
+def _open(path: Path, flags: int, named: bool = False) -> int:
+    """A descriptor of the regular file at `path`; `UnsafeFile` naming what it is otherwise.
+
+    With `named` (a file the user named on the command line), a symlink is followed and a pipe
+    or device opened, waiting for it, as any command-line tool would; a directory is refused.
+    """
+    flags |= os.O_CLOEXEC | (0 if named else os.O_NOFOLLOW | os.O_NONBLOCK)
     try:
         fd = os.open(path, flags, 0o644)
     except OSError as exc:
         problem = _REFUSED.get(exc.errno or 0, f"cannot open: {exc.strerror}")
         raise UnsafeFile(path, problem) from exc
     mode = os.fstat(fd).st_mode
-    if not stat.S_ISREG(mode):
+    if stat.S_ISDIR(mode) or not (named or stat.S_ISREG(mode)):
         os.close(fd)
         what = "a directory" if stat.S_ISDIR(mode) else "not a regular file (a FIFO or device)"
         raise UnsafeFile(path, f"is {what}")
     return fd
 
 
-def read_bytes(path: Path, limit: int, follow: bool = False) -> bytes:
+def read_bytes(path: Path, limit: int, named: bool = False) -> bytes:
     """The content of a regular file of at most `limit` bytes.
 
     Args:
         path: the file.
-        limit: the most bytes it may hold (a bigger file is refused before it is read).
-        follow: whether a symlink to a regular file is followed (files the user names, not a run's).
+        limit: the most bytes it may hold (a bigger file is refused before it is read, a growing
+            one once it passes the limit).
+        named: whether the user named the file (see `_open`); not for a run's files.
     """
-    fd = _open(path, os.O_RDONLY, follow)
+    fd = _open(path, os.O_RDONLY, named)
     try:
         size = os.fstat(fd).st_size
         if size > limit:

@@ -96,9 +96,13 @@ def _header(line: bytes) -> Any:
         return None
 
 
+def _where(path: Path, info: zipfile.ZipInfo) -> str:
+    return f"{path}: array {info.filename.removesuffix('.npy')!r}"
+
+
 def _member(path: Path, archive: zipfile.ZipFile, info: zipfile.ZipInfo) -> np.ndarray:
     """One `.npy` member, checked before its array is built (see the module's docstring)."""
-    where = f"{path}: array {info.filename.removesuffix('.npy')!r}"
+    where = _where(path, info)
     with archive.open(info) as member:
         version = np.lib.format.read_magic(member)
         if version == (1, 0):
@@ -126,9 +130,8 @@ def _arrays(path: Path, payload: bytes) -> dict[str, np.ndarray]:
             members = archive.infolist()
             for info in members:
                 if info.compress_type != zipfile.ZIP_STORED:
-                    name = info.filename.removesuffix(".npy")
                     raise CorruptFile(
-                        f"{path}: array {name!r}: compressed (evolve writes uncompressed arrays only)"
+                        f"{_where(path, info)}: compressed (evolve writes uncompressed arrays only)"
                     )
             if sum(info.file_size for info in members) > len(payload):
                 raise CorruptFile(f"{path}: its arrays declare more bytes than the file holds")

@@ -29,7 +29,7 @@ from evolve.algorithms import ALGORITHMS
 from evolve.algorithms.base import Algorithm
 from evolve.algorithms.shaping import ranking
 from evolve.config import Config
-from evolve.core import checkpoint, history, rundir, seeding, store
+from evolve.core import checkpoint, history, pinned, rundir, seeding, store
 from evolve.core.checkpoint import Progress
 from evolve.core.history import CsvAppender, HistoryWriter, Row, statistics
 from evolve.core.reporters import Reporter
@@ -156,10 +156,22 @@ class Session:
         self.progress = Progress(
             obs_stats=ObsStats.empty(self.obs_dim) if config.policy.normalize_obs else None
         )
+        self.pinned = pinned.record(config)  # what the results depend on, in every checkpoint
+        self.verdicts = checkpoint.Verdicts()  # of the run's checkpoint files
 
     def resume(self) -> None:
-        """Continue from the newest intact checkpoint (the records beyond it are dropped)."""
-        self.progress = checkpoint.restore_latest(self.run_dir, self.algorithm)
+        """Continue from the newest intact checkpoint (the records beyond it are dropped).
+
+        A run with no checkpoint yet (stopped before its first) starts from generation 0, as
+        `run` would have.
+        """
+        restored = checkpoint.restore_latest(self.run_dir, self.algorithm, self.pinned)
+        if restored is None:
+            log.warning(
+                "run %s has no checkpoint yet: starting from generation 0", self.run_dir.name
+            )
+        else:
+            self.progress = restored
         done, limit = self.progress.generation, self.config.run.generations
         if limit < done:
             raise UsageError(
@@ -398,7 +410,12 @@ class Session:
             for writer in writers:
                 writer.sync()
             path = checkpoint.save(
-                self.run_dir, self.progress, self.algorithm, self.config.run.keep_checkpoints
+                self.run_dir,
+                self.progress,
+                self.algorithm,
+                self.config.run.keep_checkpoints,
+                self.pinned,
+                self.verdicts,
             )
         log.debug("checkpoint %s", path.name)
 

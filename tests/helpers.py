@@ -160,3 +160,25 @@ def planted_files():
         "npz with a pickled object member": npz,
         "right checksum, object array": signed(meta, npz),
     }
+
+
+# An env whose steps sleep while a marker file exists: slow generations on demand.
+SLEEPY = [
+    "--env",
+    "fake_envs:Sleepy-v0",
+    "--generations",
+    "6",
+    "--pop-size",
+    "6",
+    "--episodes",
+    "2",
+    "--target",
+    "inf",
+    "--checkpoint-every",
+    "100",
+]
+
+
+def sleepy(marker: object, *more: str) -> list[str]:
+    """The `SLEEPY` run's arguments, sleeping while `marker` exists, then `more`."""
+    return [*SLEEPY, *more, "--set", f"env.kwargs.marker='{marker}'"]

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-from helpers import outcome, process_table, rows_written
+from helpers import outcome, process_table, rows_written, sleepy
 
 if importlib.util.find_spec("ray") is None:  # not imported here: only the runs below use Ray
     pytest.skip("Ray is not installed (pip install '.[ray]')", allow_module_level=True)
@@ -81,21 +81,6 @@ FAULTY = [
     "2",
     "--set",
     "run.eval_episodes=2",
-]
-# An env whose steps sleep while a marker file exists: slow generations on demand.
-SLEEPY = [
-    "--env",
-    "fake_envs:Sleepy-v0",
-    "--generations",
-    "6",
-    "--pop-size",
-    "6",
-    "--episodes",
-    "2",
-    "--target",
-    "inf",
-    "--checkpoint-every",
-    "100",
 ]
 STARTED = "Ray runtime started."
 WORKER_NODE = (
@@ -372,13 +357,11 @@ def test_private_ray_listens_on_loopback_only_and_stops_with_the_run(tmp_path, r
 
 def test_ctrl_c_mid_generation_on_ray_stops_at_once_and_resume_is_identical(tmp_path, ray_home):
     marker, run_dir = tmp_path / "slow", tmp_path / "populations" / "z"
-    sleepy = [*SLEEPY, "--set", f"env.kwargs.marker='{marker}'"]
-    straight = evolve(
-        ["run", *sleepy, "--workers", "2", "--name", "s"], tmp_path, ray_home.cli_env()
-    )
+    slow = sleepy(marker)
+    straight = evolve(["run", *slow, "--workers", "2", "--name", "s"], tmp_path, ray_home.cli_env())
     assert straight.returncode == 0, straight.stderr
     proc = subprocess.Popen(
-        [sys.executable, "-m", "evolve", "run", *sleepy]
+        [sys.executable, "-m", "evolve", "run", *slow]
         + ["--workers", "2", "--backend", "ray", "--name", "z"],
         cwd=tmp_path,
         env=ray_home.cli_env(),

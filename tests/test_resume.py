@@ -23,6 +23,7 @@ from helpers import (
     start_cli,
     wait_for_rows,
 )
+from helpers import sleepy as slow_run
 
 import evolve
 from evolve.core import checkpoint
@@ -346,28 +347,8 @@ def test_a_planted_module_env_is_never_imported_from_a_saved_run(tmp_path):
     assert pwned.exists()
 
 
-SLEEPY = [
-    "--env",
-    "fake_envs:Sleepy-v0",
-    "--generations",
-    "6",
-    "--pop-size",
-    "6",
-    "--episodes",
-    "2",
-    "--target",
-    "inf",
-    "--checkpoint-every",
-    "100",
-    "--set",
-    "run.eval_every=2",
-    "--set",
-    "run.eval_episodes=2",
-]
-
-
 def sleepy(marker):
-    return [*SLEEPY, "--set", f"env.kwargs.marker='{marker}'"]
+    return slow_run(marker, "--set", "run.eval_every=2", "--set", "run.eval_episodes=2")
 
 
 @pytest.fixture(scope="module")

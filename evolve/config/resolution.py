@@ -21,7 +21,7 @@ def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, "En
     """
     from evolve import envs
     from evolve.algorithms import ALGORITHMS
-    from evolve.envs.dynamics import dynamics_for
+    from evolve.envs.lockstep import dynamics_used
 
     try:
         info = envs.describe(config.env.id, config.env.kwargs)
@@ -38,7 +38,7 @@ def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, "En
     if config.evaluation.chunks_per_worker == 0:
         # A lockstep step of evolve's own dynamics costs a fixed time of numpy calls whatever its
         # size, so one big chunk per worker is fastest; a loop of sub-envs balances uneven episodes.
-        vectorized = config.evaluation.vector_env and dynamics_for(info)[0] is not None
+        vectorized = dynamics_used(info, config.evaluation.vector_env)[0] is not None
         config = config.replace("evaluation", chunks_per_worker=1 if vectorized else 4)
     selected_only_problems(config, origins)
     config = ALGORITHMS[config.run.algorithm].resolve_config(config, info, origins)

@@ -21,7 +21,7 @@ from gymnasium.wrappers import OrderEnforcing, TimeLimit
 
 from evolve import envs
 from evolve.envs import EnvInfo, checks
-from evolve.envs.dynamics import dynamics_for
+from evolve.envs.dynamics import Dynamics, dynamics_for
 from evolve.errors import EnvFault
 
 Step = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -102,6 +102,7 @@ class SubEnvLoop:
         self._steps: list[Callable[[Any], Any]] = []  # the step of each live env
         self._limit: int | None = None  # the live episodes' time limit, where the loop applies it
         self._elapsed = 0  # steps since the reset
+        self._space: gym.spaces.Space[Any]  # the envs' observation space, set by `reset`
 
     def reset(self, seeds: Sequence[int]) -> np.ndarray:
         """Reset the first len(seeds) envs of the pool (growing it as needed)."""
@@ -127,7 +128,8 @@ class SubEnvLoop:
             obs = [env.reset(seed=int(seed))[0] for env, seed in zip(live, seeds, strict=True)]
         except Exception as exc:
             raise EnvFault.raised(self._env_id, exc) from exc
-        return checks.observations(self._env_id, live[0].observation_space, obs)
+        self._space = live[0].observation_space  # what every step's observations must fit
+        return checks.observations(self._env_id, self._space, obs)
 
     def step(self, actions: np.ndarray) -> Step:
         """Step each live env with its action."""
@@ -146,9 +148,8 @@ class SubEnvLoop:
         self._elapsed += 1
         if self._limit is not None and self._elapsed >= self._limit:
             finished[:] = True  # `TimeLimit`'s truncation
-        space = self._pool[0].observation_space
         return (
-            checks.observations(self._env_id, space, obs),
+            checks.observations(self._env_id, self._space, obs),
             checks.rewards(self._env_id, rewards),
             finished,
         )
@@ -163,20 +164,26 @@ class SubEnvLoop:
             env.close()
 
 
+def dynamics_used(info: EnvInfo, use_vector_env: bool) -> tuple[type[Dynamics] | None, str]:
+    """The dynamics `open_lockstep` steps this env with, or None and why it loops sub-envs."""
+    dynamics, why_not = dynamics_for(info)
+    if dynamics is not None and not use_vector_env:
+        return None, "evaluation.vector_env = false"
+    return dynamics, why_not
+
+
 def stepping(info: EnvInfo, use_vector_env: bool) -> str:
     """How `open_lockstep` steps this env, in words, with the reason where it falls back."""
-    dynamics, why_not = dynamics_for(info)
-    if dynamics is None:
-        return "a loop of sub-envs" + (f" ({why_not})" if why_not else "")
-    if not use_vector_env:
-        return "a loop of sub-envs (evaluation.vector_env = false)"
-    return "evolve's own lockstep dynamics"
+    dynamics, why_not = dynamics_used(info, use_vector_env)
+    if dynamics is not None:
+        return "evolve's own lockstep dynamics"
+    return "a loop of sub-envs" + (f" ({why_not})" if why_not else "")
 
 
 def open_lockstep(info: EnvInfo, max_episode_steps: int, use_vector_env: bool) -> Lockstep:
     """The fastest lockstep implementation for this env: its own dynamics, or a loop of sub-envs."""
-    dynamics, _ = dynamics_for(info)
-    if use_vector_env and dynamics is not None:
+    dynamics, _ = dynamics_used(info, use_vector_env)
+    if dynamics is not None:
         return dynamics(info, max_episode_steps)
     discrete = isinstance(info.action_space, gym.spaces.Discrete)
     return SubEnvLoop(

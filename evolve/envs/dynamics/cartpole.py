@@ -91,9 +91,8 @@ class CartPoleDynamics(Dynamics):
         np.abs(positions, out=self._pair)
         np.greater(self._pair, self._limits, out=self._beyond)
         terminated = self._beyond[0] | self._beyond[1]
-        if self._sutton_barto:
-            rewards = -terminated.astype(np.float64)  # -1.0 on the terminating step, else 0.0
-            rewards += 0.0  # -0.0 -> 0.0, as the env's literal
+        if self._sutton_barto:  # -1.0 on the terminating step, else 0.0
+            rewards = np.where(terminated, -1.0, 0.0)
         else:
             rewards = np.ones(terminated.shape)
         np.copyto(self._obs, s.T, casting="same_kind")

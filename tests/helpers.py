@@ -40,14 +40,17 @@ def run_cli(*args, cwd, timeout=120, **kwargs):
     )
 
 
-def start_cli(*args, cwd, **kwargs):
-    """Start the `evolve` CLI in the background (pipes for stdout and stderr unless given)."""
+def start_cli(*args, cwd, env=None, **kwargs):
+    """Start the `evolve` CLI in the background (pipes for stdout and stderr unless given).
+
+    `env`: its environment, instead of the tests' own (`_cli_env`).
+    """
     kwargs.setdefault("stdout", subprocess.PIPE)
     kwargs.setdefault("stderr", subprocess.PIPE)
     return subprocess.Popen(
         [sys.executable, "-m", "evolve", *map(str, args)],
         cwd=cwd,
-        env=_cli_env(),
+        env=_cli_env() if env is None else env,
         text=True,
         **kwargs,
     )

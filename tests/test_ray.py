@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-from helpers import outcome, process_table, rows_written, sleepy
+from helpers import LONG_RUN, outcome, process_table, rows_written, sleepy, start_cli
 
 if importlib.util.find_spec("ray") is None:  # not imported here: only the runs below use Ray
     pytest.skip("Ray is not installed (pip install '.[ray]')", allow_module_level=True)
@@ -322,14 +322,11 @@ def holds(pid, path):
 
 
 def test_private_ray_listens_on_loopback_only_and_stops_with_the_run(tmp_path, ray_home):
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "evolve", "run", "--generations", "100000", "--target", "inf"]
-        + ["--workers", "2", "--backend", "ray", "--name", "long"],
+    proc = start_cli(
+        *LONG_RUN,
+        *["--workers", "2", "--backend", "ray", "--name", "long"],
         cwd=tmp_path,
         env=ray_home.cli_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
         start_new_session=True,
     )
     try:
@@ -360,14 +357,10 @@ def test_ctrl_c_mid_generation_on_ray_stops_at_once_and_resume_is_identical(tmp_
     slow = sleepy(marker)
     straight = evolve(["run", *slow, "--workers", "2", "--name", "s"], tmp_path, ray_home.cli_env())
     assert straight.returncode == 0, straight.stderr
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "evolve", "run", *slow]
-        + ["--workers", "2", "--backend", "ray", "--name", "z"],
+    proc = start_cli(
+        *["run", *slow, "--workers", "2", "--backend", "ray", "--name", "z"],
         cwd=tmp_path,
         env=ray_home.cli_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
         start_new_session=True,
     )
     try:
@@ -411,14 +404,10 @@ def test_ctrl_c_works_while_ray_init_hangs(tmp_path, ray_home):
     threading.Thread(target=server.serve_forever, daemon=True).start()
     address = f"127.0.0.1:{server.server_address[1]}"
     env = ray_home.cli_env(RAY_AUTH_TOKEN_PATH=str(ray_home.token))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "evolve", "run", *TINY, "--backend", "ray"]
-        + ["--ray-address", address, "--name", "h"],
+    proc = start_cli(
+        *["run", *TINY, "--backend", "ray", "--ray-address", address, "--name", "h"],
         cwd=tmp_path,
         env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
         start_new_session=True,
     )
     try:
@@ -436,13 +425,10 @@ def test_ctrl_c_works_while_ray_init_hangs(tmp_path, ray_home):
 
 
 def test_sigterm_while_a_private_ray_starts_is_exit_143_with_a_checkpoint(tmp_path, ray_home):
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "evolve", "run", *TINY, "--backend", "ray", "--name", "t"],
+    proc = start_cli(
+        *["run", *TINY, "--backend", "ray", "--name", "t"],
         cwd=tmp_path,
         env=ray_home.cli_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
         start_new_session=True,
     )
     run_log = tmp_path / "populations" / "t" / "run.log"

@@ -165,12 +165,15 @@ def planted_files():
     }
 
 
-# An env whose steps sleep while a marker file exists: slow generations on demand.
+# An env whose steps sleep while a marker file exists: slow generations on demand. The run is
+# long enough that its fast generations cannot all finish between a test seeing a few rows and
+# touching the marker (on Ray six of them once did).
+SLEEPY_GENERATIONS = 40
 SLEEPY = [
     "--env",
     "fake_envs:Sleepy-v0",
     "--generations",
-    "6",
+    str(SLEEPY_GENERATIONS),
     "--pop-size",
     "6",
     "--episodes",

@@ -30,7 +30,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-from helpers import LONG_RUN, outcome, process_table, rows_written, sleepy, start_cli
+from helpers import (
+    LONG_RUN,
+    SLEEPY_GENERATIONS,
+    outcome,
+    process_table,
+    rows_written,
+    sleepy,
+    start_cli,
+)
 
 if importlib.util.find_spec("ray") is None:  # not imported here: only the runs below use Ray
     pytest.skip("Ray is not installed (pip install '.[ray]')", allow_module_level=True)
@@ -378,7 +386,7 @@ def test_ctrl_c_mid_generation_on_ray_stops_at_once_and_resume_is_identical(tmp_
     finally:
         stop(proc)
     marker.unlink()
-    assert rows_written(run_dir) < 6
+    assert rows_written(run_dir) < SLEEPY_GENERATIONS
     resumed = evolve(
         ["resume", "z", "--env-module", "fake_envs", "--backend", "ray", "--workers", "2"],
         tmp_path,

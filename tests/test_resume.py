@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from helpers import (
     MARKER,
+    SLEEPY_GENERATIONS,
     alive,
     children_of,
     one_line_error,
@@ -379,7 +380,8 @@ def test_a_signal_mid_generation_stops_at_once_and_resume_equals_straight(
         proc.kill()
     assert proc.returncode == code and time.monotonic() - sent < 5, stderr
     rows = rows_written(run_dir)
-    assert rows < 6 and checkpoint.saved(run_dir)[0] == checkpoint.path_for(run_dir, rows)
+    assert rows < SLEEPY_GENERATIONS
+    assert checkpoint.saved(run_dir)[0] == checkpoint.path_for(run_dir, rows)
     marker.unlink()
     resumed = run_cli("resume", "z", "--env-module", "fake_envs", "--workers", "1", cwd=tmp_path)
     assert resumed.returncode == 0, resumed.stderr

@@ -16,18 +16,39 @@ return; then the medians over seeds. Needs MuJoCo: `pip install '.[mujoco]'`.
     python benchmarks/mujoco_ars.py --smoke                # tiny, for CI
 
 With `--keep DIR`, evolve's runs stay in DIR as `PRESET-sSEED`, for `evolve plot --dir DIR`.
+
+`--arms` also measures the question of where the episodes start (a run without a solve counts as
+the slowest in the medians):
+
+    python benchmarks/mujoco_ars.py --envs halfcheetah --arms evolve,evolve-pairs,plain,plain-common \
+        --first-seed 7 --seeds 8 --generations 120
+
+- `evolve`: evolve as it is: every candidate of a generation starts from the same states (common
+  random numbers, DESIGN.md's rule).
+- `evolve-pairs`: evolve with each antithetic pair on its own start (the centre on another), the
+  two of a pair still on the same one. Not an evolve option: the benchmark swaps the session's
+  episode seeds for these, as an experiment on the design question.
+- `plain`: the plain ARS, each episode on its own start (the reference code's way).
+- `plain-common`: the plain ARS with all of an iteration's episodes on one start.
 """
 
 import argparse
+import contextlib
+import math
 import statistics
 import tempfile
+from collections.abc import Callable, Iterator
 from functools import partial
 from typing import Any
 
+import numpy as np
 from support import plain_ars
 from support.measure import load, machine, table
 
 import evolve
+from evolve.core import seeding, session
+
+PAIR_STREAM = 7  # a SeedSequence stream evolve itself never draws from (see evolve.core.seeding)
 
 
 def evolve_run(
@@ -57,7 +78,45 @@ def evolve_run(
     )
 
 
-def plain_run(preset: str, seed: int, workers: int, smoke: dict[str, Any]) -> plain_ars.Result:
+@contextlib.contextmanager
+def pair_starts() -> Iterator[None]:
+    """evolve's sessions, while inside, with each antithetic pair on its own episode starts."""
+    original = session.generation_inputs
+
+    def inputs(config: Any, algorithm: Any, generation: int, obs_filter: Any) -> Any:
+        batch, asked, _, options = original(config, algorithm, generation, obs_filter)
+        pairs, episodes = asked // 2, config.evaluation.episodes
+        own = np.array(
+            [
+                [
+                    seeding._seed_int(config.run.seed, PAIR_STREAM, generation, k, e)
+                    for e in range(episodes)
+                ]
+                for k in range(pairs + 1)  # the last row: the centre's
+            ],
+            dtype=np.int64,
+        )
+        rows = np.concatenate([np.repeat(own[:pairs], 2, axis=0), own[pairs:]])
+        return batch, asked, rows[: len(batch)], options
+
+    session.generation_inputs = inputs
+    try:
+        yield
+    finally:
+        session.generation_inputs = original
+
+
+def evolve_pairs_run(
+    preset: str, seed: int, workers: int, smoke: dict[str, Any], keep: str | None = None
+) -> plain_ars.Result:
+    """`evolve_run` with per-pair starts."""
+    with pair_starts():
+        return evolve_run(preset, seed, workers, smoke, keep)
+
+
+def plain_run(
+    preset: str, seed: int, workers: int, smoke: dict[str, Any], starts: str = "episode"
+) -> plain_ars.Result:
     """The plain ARS with the preset's hyperparameters, threshold and evaluation episodes."""
     cfg = evolve.make_config(preset, smoke)
     ars = cfg.algorithm
@@ -74,18 +133,56 @@ def plain_run(preset: str, seed: int, workers: int, smoke: dict[str, Any]) -> pl
         eval_episodes=cfg.run.eval_episodes,
         max_iterations=cfg.run.generations,
         max_episode_steps=smoke.get("env.max_episode_steps"),
+        starts=starts,
+    )
+
+
+Runner = Callable[[str, int, int, dict[str, Any]], plain_ars.Result]
+
+
+def runners(keep: str | None) -> dict[str, Runner]:
+    """The arms `--arms` chooses from, by name."""
+    return {
+        "evolve": partial(evolve_run, keep=keep),
+        "evolve-pairs": partial(evolve_pairs_run, keep=keep),
+        "plain": plain_run,
+        "plain-common": partial(plain_run, starts="common"),
+    }
+
+
+def median_to_solve(runs: list[plain_ars.Result]) -> tuple[str, str]:
+    """Median episodes and training seconds to the threshold, a run without a solve the slowest."""
+    if not runs:
+        return "-", "-"
+    episodes = statistics.median(r.episodes if r.solved else math.inf for r in runs)
+    seconds = statistics.median(r.seconds if r.solved else math.inf for r in runs)
+    return (
+        f"{episodes:,.0f}" if math.isfinite(episodes) else "none",
+        f"{seconds:.1f}" if math.isfinite(seconds) else "none",
     )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--envs", default="halfcheetah,hopper", help="presets, comma-separated")
-    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--seeds", type=int, default=3, help="how many seeds")
+    parser.add_argument("--first-seed", type=int, default=0, help="the first of them")
+    parser.add_argument(
+        "--arms", default="evolve,plain", help="who runs, comma-separated (see above)"
+    )
+    parser.add_argument("--generations", type=int, help="cap on iterations (default: the preset's)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--keep", metavar="DIR", help="keep evolve's runs in DIR (evolve plot)")
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
     args = parser.parse_args()
-    smoke: dict[str, Any] = {}
+    arms = runners(args.keep)
+    chosen = args.arms.split(",")
+    unknown = [arm for arm in chosen if arm not in arms]
+    if unknown:
+        parser.error(f"unknown arm {unknown[0]!r} (known: {', '.join(arms)})")
+    smoke: dict[str, Any] = (
+        {} if args.generations is None else {"run.generations": args.generations}
+    )
     if args.smoke:
         args.seeds = 1
         smoke = {
@@ -97,34 +194,26 @@ def main() -> None:
     print(machine())
     rows, summary = [], []
     for preset in args.envs.split(","):
-        results: dict[str, list[plain_ars.Result]] = {"evolve": [], "plain ARS": []}
-        for seed in range(args.seeds):
-            runners = (("evolve", partial(evolve_run, keep=args.keep)), ("plain ARS", plain_run))
-            for who, runner in runners:
-                r = runner(preset, seed, args.workers, smoke)
-                results[who].append(r)
+        results: dict[str, list[plain_ars.Result]] = {arm: [] for arm in chosen}
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
+            for arm in chosen:
+                r = arms[arm](preset, seed, args.workers, smoke)
+                results[arm].append(r)
                 rows.append(
                     [
-                        f"{preset} seed {seed}, {who}",
+                        f"{preset} seed {seed}, {arm}",
                         f"{r.episodes:,}",
                         f"{r.seconds:.1f}",
                         "yes" if r.solved else "no",
                         f"{r.eval_return:.0f}",
                     ]
                 )
-        for who, runs in results.items():
-            solved = [r for r in runs if r.solved]
-            summary.append(
-                [
-                    f"{preset}, {who}",
-                    f"{len(solved)}/{len(runs)}",
-                    f"{statistics.median(r.episodes for r in solved):,.0f}" if solved else "-",
-                    f"{statistics.median(r.seconds for r in solved):.1f}" if solved else "-",
-                ]
-            )
+        for arm, runs in results.items():
+            solved = sum(r.solved for r in runs)
+            summary.append([f"{preset}, {arm}", f"{solved}/{len(runs)}", *median_to_solve(runs)])
     print(table(["run", "episodes", "training s", "reached", "last held-out"], rows))
     print()
-    print(table(["preset, who", "reached", "median episodes", "median training s"], summary))
+    print(table(["preset, arm", "reached", "median episodes", "median training s"], summary))
     print(load())
 
 

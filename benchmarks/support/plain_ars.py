@@ -9,6 +9,10 @@ delta, sigma_R the std of those 2b rewards; rewards shifted by `shift` for learn
 iteration M is evaluated on `eval_episodes` fresh episodes (the env's own rewards), and the first
 iteration whose evaluation reaches the threshold is reported; the evaluations' time and episodes
 are not counted, so the baseline is timed at its best.
+
+Every training episode starts from its own reset seed, as in the reference code; `starts="common"`
+gives all of an iteration's episodes one seed instead (evolve's common random numbers), to tell
+the two apart.
 """
 
 import multiprocessing
@@ -71,8 +75,11 @@ def run(
     eval_episodes: int = 10,
     max_iterations: int = 1000,
     max_episode_steps: int | None = None,
+    starts: str = "episode",
 ) -> Result:
     """Train until the evaluation reaches `threshold` (or `max_iterations`)."""
+    if starts not in ("episode", "common"):
+        raise ValueError(f"starts must be 'episode' or 'common', not {starts!r}")
     rng = np.random.default_rng(seed)
     probe = gym.make(env_id)
     n_obs = int(np.prod(probe.observation_space.shape or ()))
@@ -89,6 +96,8 @@ def run(
             start = time.perf_counter()
             deltas = rng.standard_normal((directions, n_act, n_obs))
             seeds = rng.integers(2**31, size=2 * directions)
+            if starts == "common":
+                seeds[:] = seeds[0]
             tasks = [
                 (M + sign * noise * deltas[k], mean, std, int(seeds[2 * k + (sign < 0)]), shift)
                 for k in range(directions)

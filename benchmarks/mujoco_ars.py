@@ -28,6 +28,8 @@ the slowest in the medians):
 - `evolve-pairs`: evolve with each antithetic pair on its own start (the centre on another), the
   two of a pair still on the same one. Not an evolve option: the benchmark swaps the session's
   episode seeds for these, as an experiment on the design question.
+- `evolve-episodes`: evolve with each candidate (and the centre) on its own start, as the plain
+  ARS plays them; the same swap.
 - `plain`: the plain ARS, each episode on its own start (the reference code's way).
 - `plain-common`: the plain ARS with all of an iteration's episodes on one start.
 """
@@ -48,7 +50,9 @@ from support.measure import load, machine, table
 import evolve
 from evolve.core import seeding, session
 
-PAIR_STREAM = 7  # a SeedSequence stream evolve itself never draws from (see evolve.core.seeding)
+# SeedSequence streams evolve itself never draws from (see evolve.core.seeding): the starts of
+# the experiment arms, by how many consecutive candidates share one.
+OWN_STARTS_STREAMS = {2: 7, 1: 8}
 
 
 def evolve_run(
@@ -79,25 +83,28 @@ def evolve_run(
 
 
 @contextlib.contextmanager
-def pair_starts() -> Iterator[None]:
-    """evolve's sessions, while inside, with each antithetic pair on its own episode starts."""
+def own_starts(share: int) -> Iterator[None]:
+    """evolve's sessions, while inside, with every `share` consecutive candidates on their own
+    episode starts (2: each antithetic pair; 1: each candidate), the centre on another."""
     original = session.generation_inputs
+    stream = OWN_STARTS_STREAMS[share]
 
     def inputs(config: Any, algorithm: Any, generation: int, obs_filter: Any) -> Any:
         batch, asked, _, options = original(config, algorithm, generation, obs_filter)
-        pairs, episodes = asked // 2, config.evaluation.episodes
+        groups, episodes = asked // share, config.evaluation.episodes
+        centre = len(batch) - asked  # 1 with a centre, 0 without
         own = np.array(
             [
                 [
-                    seeding._seed_int(config.run.seed, PAIR_STREAM, generation, k, e)
+                    seeding._seed_int(config.run.seed, stream, generation, k, e)
                     for e in range(episodes)
                 ]
-                for k in range(pairs + 1)  # the last row: the centre's
+                for k in range(groups + centre)  # the centre's last
             ],
             dtype=np.int64,
         )
-        rows = np.concatenate([np.repeat(own[:pairs], 2, axis=0), own[pairs:]])
-        return batch, asked, rows[: len(batch)], options
+        rows = np.concatenate([np.repeat(own[:groups], share, axis=0), own[groups:]])
+        return batch, asked, rows, options
 
     session.generation_inputs = inputs
     try:
@@ -106,11 +113,16 @@ def pair_starts() -> Iterator[None]:
         session.generation_inputs = original
 
 
-def evolve_pairs_run(
-    preset: str, seed: int, workers: int, smoke: dict[str, Any], keep: str | None = None
+def evolve_own_starts_run(
+    share: int,
+    preset: str,
+    seed: int,
+    workers: int,
+    smoke: dict[str, Any],
+    keep: str | None = None,
 ) -> plain_ars.Result:
-    """`evolve_run` with per-pair starts."""
-    with pair_starts():
+    """`evolve_run` with `own_starts(share)`."""
+    with own_starts(share):
         return evolve_run(preset, seed, workers, smoke, keep)
 
 
@@ -144,7 +156,8 @@ def runners(keep: str | None) -> dict[str, Runner]:
     """The arms `--arms` chooses from, by name."""
     return {
         "evolve": partial(evolve_run, keep=keep),
-        "evolve-pairs": partial(evolve_pairs_run, keep=keep),
+        "evolve-pairs": partial(evolve_own_starts_run, 2, keep=keep),
+        "evolve-episodes": partial(evolve_own_starts_run, 1, keep=keep),
         "plain": plain_run,
         "plain-common": partial(plain_run, starts="common"),
     }

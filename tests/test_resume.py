@@ -21,10 +21,10 @@ from helpers import (
     planted_files,
     rows_written,
     run_cli,
+    sleepy,
     start_cli,
     wait_for_rows,
 )
-from helpers import sleepy as slow_run
 
 import evolve
 from evolve.core import checkpoint
@@ -348,14 +348,15 @@ def test_a_planted_module_env_is_never_imported_from_a_saved_run(tmp_path):
     assert pwned.exists()
 
 
-def sleepy(marker):
-    return slow_run(marker, "--set", "run.eval_every=2", "--set", "run.eval_episodes=2")
+def sleepy_evaluating(marker):
+    """The sleepy run, with a held-out evaluation every 2 generations."""
+    return sleepy(marker, "--set", "run.eval_every=2", "--set", "run.eval_episodes=2")
 
 
 @pytest.fixture(scope="module")
 def sleepy_straight(tmp_path_factory):
     home = tmp_path_factory.mktemp("sleepy")
-    result = run_cli("run", *sleepy(home / "never"), "--name", "z", cwd=home)
+    result = run_cli("run", *sleepy_evaluating(home / "never"), "--name", "z", cwd=home)
     assert result.returncode == 0, result.stderr
     return outcome(home / "populations" / "z")
 
@@ -368,7 +369,7 @@ def test_a_signal_mid_generation_stops_at_once_and_resume_equals_straight(
 ):
     marker, run_dir = tmp_path / "slow", tmp_path / "populations" / "z"
     args = ("--backend", backend, "--workers", "2", "--name", "z")
-    proc = start_cli("run", *sleepy(marker), *args, cwd=tmp_path)
+    proc = start_cli("run", *sleepy_evaluating(marker), *args, cwd=tmp_path)
     try:
         wait_for_rows(run_dir, 3, proc)
         marker.touch()  # from now on a generation takes over 20 s

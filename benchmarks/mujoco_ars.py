@@ -6,10 +6,10 @@ the run stops when the champion's held-out return on `run.eval_episodes` fresh e
 the paper's threshold), and `support.plain_ars` runs the same algorithm with the same values.
 Both evaluate their policy after every iteration (evolve with `run.eval_every = 1`, its 10
 episodes in 2 blocks; its preset says every 10), so that both stop at the first iteration whose
-policy passes, and both use `--workers` processes. The table gives training episodes and
-training wall-clock to the threshold (held-out evaluations excluded on both sides; evolve's
-episodes include its centre's one training episode per generation) and the last held-out
-return; then the medians over seeds. Needs MuJoCo: `pip install '.[mujoco]'`.
+policy passes, and both use `--workers` processes. Each run prints a line as it ends; the
+table at the end gives them all again: training episodes and training wall-clock to the
+threshold (held-out evaluations excluded on both sides; evolve's episodes include its centre's
+one training episode per generation) and the last held-out return; then the medians over seeds. Needs MuJoCo: `pip install '.[mujoco]'`.
 
     python benchmarks/mujoco_ars.py                        # HalfCheetah-v5 and Hopper-v5, 3 seeds
     python benchmarks/mujoco_ars.py --envs hopper --seeds 1
@@ -205,6 +205,7 @@ def main() -> None:
             "env.max_episode_steps": 20,
         }
     print(machine())
+    header = ["run", "episodes", "training s", "reached", "last held-out"]
     rows, summary = [], []
     for preset in args.envs.split(","):
         results: dict[str, list[plain_ars.Result]] = {arm: [] for arm in chosen}
@@ -221,10 +222,15 @@ def main() -> None:
                         f"{r.eval_return:.0f}",
                     ]
                 )
+                print(
+                    "  ".join(f"{k}: {v}" for k, v in zip(header, rows[-1], strict=True)),
+                    flush=True,
+                )
         for arm, runs in results.items():
             solved = sum(r.solved for r in runs)
             summary.append([f"{preset}, {arm}", f"{solved}/{len(runs)}", *median_to_solve(runs)])
-    print(table(["run", "episodes", "training s", "reached", "last held-out"], rows))
+    print()
+    print(table(header, rows))
     print()
     print(table(["preset, arm", "reached", "median episodes", "median training s"], summary))
     print(load())

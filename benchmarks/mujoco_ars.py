@@ -9,11 +9,12 @@ episodes in 2 blocks; its preset says every 10), so that both stop at the first 
 policy passes, and both use `--workers` processes. Each run prints a line as it ends; the
 table at the end gives them all again: training episodes and training wall-clock to the
 threshold (held-out evaluations excluded on both sides; evolve's episodes include its centre's
-one training episode per generation) and the last held-out return; then the medians over seeds. Needs MuJoCo: `pip install '.[mujoco]'`.
+one training episode per generation) and the last held-out return; then the medians over seeds.
+Needs MuJoCo: `pip install '.[mujoco]'`.
 
     python benchmarks/mujoco_ars.py                        # HalfCheetah-v5 and Hopper-v5, 3 seeds
     python benchmarks/mujoco_ars.py --envs hopper --seeds 1
-    python benchmarks/mujoco_ars.py --smoke                # tiny, for CI
+    python benchmarks/mujoco_ars.py --smoke                # tiny, every arm, for CI
 
 With `--keep DIR`, evolve's runs stay in DIR as `PRESET-sSEED`, for `evolve plot --dir DIR`.
 
@@ -32,6 +33,9 @@ the slowest in the medians):
   ARS plays them; the same swap.
 - `plain`: the plain ARS, each episode on its own start (the reference code's way).
 - `plain-common`: the plain ARS with all of an iteration's episodes on one start.
+- `plain-evolve`: the plain ARS, its own starts, with the other choices evolve makes: biases, a
+  float32 policy, clipped actions, a centre episode counted, the best centre so far evaluated
+  (`plain_ars.run(evolve_choices=True)`).
 """
 
 import argparse
@@ -127,7 +131,12 @@ def evolve_own_starts_run(
 
 
 def plain_run(
-    preset: str, seed: int, workers: int, smoke: dict[str, Any], starts: str = "episode"
+    preset: str,
+    seed: int,
+    workers: int,
+    smoke: dict[str, Any],
+    starts: str = "episode",
+    evolve_choices: bool = False,
 ) -> plain_ars.Result:
     """The plain ARS with the preset's hyperparameters, threshold and evaluation episodes."""
     cfg = evolve.make_config(preset, smoke)
@@ -146,6 +155,7 @@ def plain_run(
         max_iterations=cfg.run.generations,
         max_episode_steps=smoke.get("env.max_episode_steps"),
         starts=starts,
+        evolve_choices=evolve_choices,
     )
 
 
@@ -160,6 +170,7 @@ def runners(keep: str | None) -> dict[str, Runner]:
         "evolve-episodes": partial(evolve_own_starts_run, 1, keep=keep),
         "plain": plain_run,
         "plain-common": partial(plain_run, starts="common"),
+        "plain-evolve": partial(plain_run, evolve_choices=True),
     }
 
 
@@ -189,7 +200,7 @@ def main() -> None:
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
     args = parser.parse_args()
     arms = runners(args.keep)
-    chosen = args.arms.split(",")
+    chosen = list(arms) if args.smoke else args.arms.split(",")
     unknown = [arm for arm in chosen if arm not in arms]
     if unknown:
         parser.error(f"unknown arm {unknown[0]!r} (known: {', '.join(arms)})")

@@ -169,16 +169,16 @@ def measure(
     raw: RawPool | None = None
     try:
         for w in (1, 2):
-            before = {p.pid for p in multiprocessing.active_children()}
             evaluators[w] = api.open_evaluator(cfg, backend="process", workers=w)
+        batch, seeds, options = generation_zero(cfg, evaluators[1])
+        for w, evaluator in evaluators.items():  # start the workers (at the first evaluation)
+            before = {p.pid for p in multiprocessing.active_children()}
+            evaluator.evaluate(batch, seeds, options)
             pids[w] = [
                 p.pid
                 for p in multiprocessing.active_children()
                 if p.pid is not None and p.pid not in before
             ]
-        batch, seeds, options = generation_zero(cfg, evaluators[1])
-        for evaluator in evaluators.values():  # start the workers and make their envs
-            evaluator.evaluate(batch, seeds, options)
         start = time.perf_counter()
         recorded = evaluators[1].evaluate(batch, seeds, replace(options, record=True))
         times = max(1, math.ceil(args.seconds / (time.perf_counter() - start)))

@@ -7,9 +7,9 @@ the paper's threshold), and `support.plain_ars` runs the same algorithm with the
 Both evaluate their policy after every iteration (evolve with `run.eval_every = 1`, its 10
 episodes in 2 blocks; its preset says every 10), so that both stop at the first iteration whose
 policy passes, and both use `--workers` processes. Each run prints a line as it ends; the
-table at the end gives them all again: training episodes and training wall-clock to the
-threshold (held-out evaluations excluded on both sides; evolve's episodes include its centre's
-one training episode per generation) and the last held-out return; then the medians over seeds.
+table at the end gives them all again: training episodes, env steps and wall-clock to the
+threshold (held-out evaluations excluded on both sides; evolve's include its centre's one
+training episode per generation) and the last held-out return; then the medians over seeds.
 Needs MuJoCo: `pip install '.[mujoco]'`.
 
     python benchmarks/mujoco_ars.py                        # HalfCheetah-v5 and Hopper-v5, 3 seeds
@@ -216,7 +216,7 @@ def main() -> None:
             "env.max_episode_steps": 20,
         }
     print(machine())
-    header = ["run", "episodes", "training s", "reached", "last held-out"]
+    header = ["run", "episodes", "env steps", "training s", "reached", "last held-out"]
     rows, summary = [], []
     for preset in args.envs.split(","):
         results: dict[str, list[plain_ars.Result]] = {arm: [] for arm in chosen}
@@ -228,6 +228,7 @@ def main() -> None:
                     [
                         f"{preset} seed {seed}, {arm}",
                         f"{r.episodes:,}",
+                        f"{r.env_steps:,}",
                         f"{r.seconds:.1f}",
                         "yes" if r.solved else "no",
                         f"{r.eval_return:.0f}",

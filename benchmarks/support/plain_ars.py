@@ -44,6 +44,8 @@ def _episode(
     """One episode of a linear policy: its shifted return, length, and its states' sums."""
     M, mean, std, seed, shift, evolve_choices = task
     assert _env is not None
+    box = _env.action_space
+    assert isinstance(box, gym.spaces.Box)
     obs, _ = _env.reset(seed=seed)
     total, steps = 0.0, 0
     states = []
@@ -53,8 +55,6 @@ def _episode(
         z = (obs - mean) / std
         if evolve_choices:
             z = np.append(z.astype(np.float32), np.float32(1.0))
-            box = _env.action_space
-            assert isinstance(box, gym.spaces.Box)
             action = np.clip(M @ z, box.low, box.high)
         else:
             action = M @ z

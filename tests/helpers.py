@@ -123,10 +123,17 @@ def outcome(run_dir):
     return history(run_dir), (Path(run_dir) / "champion.evolve").read_bytes()
 
 
-def setup_for(env_id, hidden=(8,), vector_env=True, max_episode_steps=None, activation="tanh"):
+def setup_for(
+    env_id,
+    hidden=(8,),
+    vector_env=True,
+    max_episode_steps=None,
+    activation="tanh",
+    box_actions="tanh",
+):
     """A worker setup for MLP parameter vectors on an env."""
     info = describe(env_id)
-    head = heads.for_space(info.action_space, 0.1)
+    head = heads.for_space(info.action_space, 0.1, box_actions)
     layout = MLPLayout((info.obs_dim, *hidden, head.n_outputs), activation, head)
     steps = max_episode_steps or info.max_episode_steps or 200
     return Setup(info, steps, vector_env, ParameterVectors(layout))

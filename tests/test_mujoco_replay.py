@@ -9,13 +9,10 @@ filter and reset seeds, so that any difference between the two ARS runs lies els
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import setup_for
 
-from evolve.envs.spec import describe
-from evolve.evaluation import Evaluator, PlayOptions, Setup
-from evolve.policies import heads
-from evolve.policies.mlp import MLPLayout
+from evolve.evaluation import Evaluator, PlayOptions
 from evolve.policies.normalization import ObsStats
-from evolve.policies.vectors import ParameterVectors
 
 pytest.importorskip("mujoco")
 
@@ -39,10 +36,8 @@ def by_hand(env, params, obs_filter, seed):
 
 @pytest.mark.parametrize("env_id", ["HalfCheetah-v5", "Hopper-v5"])
 def test_evolves_returns_are_gymnasiums_for_a_normalised_linear_policy(env_id):
-    info = describe(env_id)
-    head = heads.for_space(info.action_space, 0.1, "clip")
-    vectors = ParameterVectors(MLPLayout((info.obs_dim, head.n_outputs), "tanh", head))
-    setup = Setup(info, STEPS, True, vectors)
+    setup = setup_for(env_id, hidden=(), max_episode_steps=STEPS, box_actions="clip")
+    info, vectors = setup.info, setup.representation
     rng = np.random.default_rng(3)
     stats = ObsStats.empty(info.obs_dim)
     seen = rng.normal(0.5, 2.0, size=(50, info.obs_dim))

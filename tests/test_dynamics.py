@@ -1,13 +1,14 @@
 """evolve's own classic-control dynamics against gymnasium's envs: bit for bit, step by step."""
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from helpers import setup_for
 
 from evolve import envs
-from evolve.envs.dynamics import DYNAMICS, dynamics_for
-from evolve.envs.dynamics.base import pow2
+from evolve.envs.dynamics import DYNAMICS, dynamics_for, powers
 from evolve.envs.lockstep import SubEnvLoop, open_lockstep, stepping
 from evolve.evaluation import Evaluator
 
@@ -58,9 +59,39 @@ def bits(x):
     return np.ascontiguousarray(np.asarray(x, dtype=np.float64)).view(np.int64)
 
 
-@pytest.mark.parametrize("env_id, kwargs, limit", VARIANTS)
+SQUARING = {"Acrobot-v1", "Pendulum-v1"}  # the envs whose dynamics square with `powers.pow2`
+OFF_AVX512 = "AVX512F AVX512CD AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL X86_V4"
+
+
+def force_square(way):
+    """Make `pow2` use `way` for this test, or skip where it is not valid on this machine."""
+    if way == "kernel" and set(powers.chosen().values()) != {"kernel"}:
+        pytest.skip(
+            f"numpy's power kernel is not the C library's pow on this CPU ({powers.chosen()}); "
+            f"the kernel way is tested with NPY_DISABLE_CPU_FEATURES='{OFF_AVX512}' (.ci/run)"
+        )
+    powers.use(way)
+
+
+@pytest.fixture
+def square_way(request):
+    """`pow2` forced to the way the test is parametrized with ("probed": left to the probe)."""
+    if request.param != "probed":
+        force_square(request.param)
+    yield request.param
+    powers.use(None)
+
+
+CASES = [
+    pytest.param(*variant, way, id=f"{variant[0]}-{variant[2]}-{i}-{way}")
+    for i, variant in enumerate(VARIANTS)
+    for way in (["kernel", "split"] if variant[0] in SQUARING else ["probed"])
+]
+
+
+@pytest.mark.parametrize("env_id, kwargs, limit, square_way", CASES, indirect=["square_way"])
 @pytest.mark.parametrize("style", ACTION_STYLES)
-def test_dynamics_are_bit_identical_to_gymnasium(env_id, kwargs, limit, style):
+def test_dynamics_are_bit_identical_to_gymnasium(env_id, kwargs, limit, square_way, style):
     info = envs.describe(env_id, kwargs)
     dynamics_cls, _ = dynamics_for(info)
     assert dynamics_cls is not None
@@ -95,13 +126,67 @@ def test_dynamics_are_bit_identical_to_gymnasium(env_id, kwargs, limit, style):
         assert terminations > n // 2  # the goal's branches were taken
 
 
-def test_pow2_is_the_scalar_power_not_the_square():
+def square_inputs(kind):
+    """Values to square: random ones, across magnitudes, and ones next to rounding ties."""
+    rng = np.random.default_rng(11)
+    values = [
+        rng.standard_normal(50_000) * 10,
+        rng.uniform(-8, 8, 50_000),
+        np.exp(rng.uniform(-40, 40, 20_000)) * rng.choice([-1, 1], 20_000),
+        [0.0, -0.0, 1.0, 2.0**-60, 2.0**60, 1e-200, 1e150],
+    ]
+    x = np.concatenate(values)
+    return x[np.abs(x) < np.sqrt(np.finfo(kind).max)].astype(kind)  # finite squares
+
+
+@pytest.mark.parametrize("kind", [np.float64, np.float32])
+@pytest.mark.parametrize("way", ["kernel", "split"])
+def test_each_way_to_square_gives_the_scalar_power(kind, way):
     # The reason `pow2` exists: a numpy scalar's `** 2` is libm's `pow`, not always `x * x`.
-    x = np.random.default_rng(1).standard_normal(50_000) * 10
-    scalar = np.array([v**2 for v in x])
-    assert np.array_equal(pow2(x), scalar)
-    x32 = x.astype(np.float32)
-    assert np.array_equal(pow2(x32), np.array([v**2 for v in x32], dtype=np.float32))
+    force_square(way)
+    x = square_inputs(kind)
+    expected = powers.scalar_square(x)
+    assert not np.array_equal(np.square(x), expected)  # the squares differ: the test can fail
+    try:
+        got = powers.pow2(x)
+        assert got.dtype == x.dtype and got.tobytes() == expected.tobytes()
+        table = x[:600].reshape(3, 200)  # a stack of rows, as the dynamics square them
+        assert powers.pow2(table).tobytes() == powers.scalar_square(table).tobytes()
+    finally:
+        powers.use(None)
+
+
+def test_the_probe_takes_the_first_way_that_gives_the_scalar_bits(monkeypatch):
+    monkeypatch.setitem(powers.WAYS, "kernel", np.square)  # x * x: not the scalar's pow
+    assert powers.probe(np.float64) == "split" and powers.probe(np.float32) == "split"
+    monkeypatch.setitem(powers.TIE_WINDOW, np.float64, 0.5)  # no window at all: x * x again
+    assert powers.probe(np.float64) == "scalar"
+    monkeypatch.setitem(powers.WAYS, "kernel", powers.scalar_square)
+    assert powers.probe(np.float64) == "kernel"
+    with pytest.raises(ValueError, match="no way 'fast'"):
+        powers.use("fast")
+
+
+ANGLES = np.random.default_rng(2).uniform(-4 * np.pi, 4 * np.pi, 20_000)
+OPERATIONS = {  # every other operation of the dynamics, on (n,) rows as on numpy scalars
+    "sin": (np.sin, np.sin),
+    "cos": (np.cos, np.cos),
+    "cos, as math.cos": (lambda x: np.cos(x, dtype=np.float64), lambda v: math.cos(float(v))),
+    "np.square": (np.square, np.square),
+    "remainder": (lambda x: (x + np.pi) % (2 * np.pi), lambda v: (v + np.pi) % (2 * np.pi)),
+    "clip": (lambda x: np.minimum(np.maximum(x, -8.0), 8.0), lambda v: np.clip(v, -8.0, 8.0)),
+    "divide": (lambda x: 1.5 / (x + 20.0), lambda v: 1.5 / (v + 20.0)),
+}
+
+
+@pytest.mark.parametrize("kind", [np.float64, np.float32])
+@pytest.mark.parametrize("name", sorted(OPERATIONS))
+def test_the_other_operations_give_the_same_bits_on_arrays_as_on_scalars(kind, name):
+    array_op, scalar_op = OPERATIONS[name]
+    x = (ANGLES * (3 if name == "clip" else 1)).astype(kind)
+    expected = np.array([scalar_op(v) for v in x])
+    got = array_op(x)
+    assert got.dtype == expected.dtype and got.tobytes() == expected.tobytes()
 
 
 @pytest.mark.parametrize("entry_point", sorted(DYNAMICS))

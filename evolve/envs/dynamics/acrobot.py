@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from evolve.envs.dynamics.base import Dynamics, Step, pow2
+from evolve.envs.dynamics.base import Dynamics, Step
+from evolve.envs.dynamics.powers import pow2
 
 
 class AcrobotDynamics(Dynamics):
@@ -52,15 +53,16 @@ class AcrobotDynamics(Dynamics):
             self._d1_first + self._m2 * (self._d1_inner + self._d1_cos * cos2) + self._i1 + self._i2
         )
         d2 = self._m2 * (self._d2_inner + self._d2_cos * cos2) + self._i2
+        dtheta2_sq, dtheta1_sq, d2_sq = pow2(np.stack((dtheta2, dtheta1, d2)))
         phi2 = self._phi2_scale * np.cos(theta1 + theta2 - pi / 2.0)
         phi1 = (
-            self._phi1_square * pow2(dtheta2) * sin2
+            self._phi1_square * dtheta2_sq * sin2
             - self._phi1_cross * dtheta2 * dtheta1 * sin2
             + self._phi1_gravity * np.cos(theta1 - pi / 2)
             + phi2
         )
-        ddtheta2 = (torque + d2 / d1 * phi1 - self._dd2_square * pow2(dtheta1) * sin2 - phi2) / (
-            self._dd2_inertia - pow2(d2) / d1
+        ddtheta2 = (torque + d2 / d1 * phi1 - self._dd2_square * dtheta1_sq * sin2 - phi2) / (
+            self._dd2_inertia - d2_sq / d1
         )
         ddtheta1 = -(d2 * ddtheta2 + phi1) / d1
         return np.stack((dtheta1, dtheta2, ddtheta1, ddtheta2))

@@ -9,11 +9,15 @@ observations and rewards are bit-identical to gymnasium's, step by step (`tests/
 
 Two things differ between numpy scalars and arrays and are followed on purpose:
 - `x ** 2` on a numpy scalar calls the C library's `pow`, which is not always the correctly
-  rounded `x * x` that `array ** 2` computes (about 1 value in 1,400 differs in the last bit);
-  `pow2` calls `pow` element by element instead.
+  rounded `x * x` that `np.square` computes, and numpy's array kernel for `np.power` is not that
+  `pow` on every CPU: `powers.pow2` computes the scalar's bits on arrays, on every CPU.
 - Python floats that come out of `math` functions, `min`/`max` or `if` assignments meet numpy
   values as "weak" scalars (NEP 50): cast to the numpy value's dtype first. Each env's module says
   where that happens.
+
+Every other operation the dynamics use (`+ - * /`, `sin`, `cos`, `%`, `minimum`, `maximum`,
+comparisons, casts) gives the same bits on an array as on a numpy scalar, whatever numpy's
+kernels for the CPU (`tests/test_dynamics.py` checks each, and runs again with AVX-512 off).
 """
 
 from collections.abc import Sequence
@@ -26,20 +30,6 @@ from evolve.envs.spec import EnvInfo
 from evolve.errors import EnvFault
 
 Step = tuple[np.ndarray, np.ndarray, np.ndarray]
-
-
-_TWOS: dict[np.dtype[Any], np.ndarray] = {}
-
-
-def pow2(x: np.ndarray) -> np.ndarray:
-    """`x ** 2` as a numpy scalar of x's dtype computes it: `pow(x, 2)` for each element of `x`.
-
-    An exponent array (kept, per dtype) keeps numpy from replacing `pow` by its `square` fast path.
-    """
-    twos = _TWOS.get(x.dtype)
-    if twos is None or twos.size < x.size:
-        twos = _TWOS[x.dtype] = np.full(max(x.size, 1024), 2, dtype=x.dtype)
-    return np.power(x, twos[: x.size])
 
 
 class Dynamics:

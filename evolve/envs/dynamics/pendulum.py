@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from evolve.envs.dynamics.base import Dynamics, Step, pow2
+from evolve.envs.dynamics.base import Dynamics, Step
+from evolve.envs.dynamics.powers import pow2
 
 
 class PendulumDynamics(Dynamics):
@@ -30,7 +31,8 @@ class PendulumDynamics(Dynamics):
         theta, theta_dot = self.state
         u = np.minimum(np.maximum(actions[:, 0], -self._max_torque), self._max_torque)
         normalized = ((theta + np.pi) % (2 * np.pi)) - np.pi
-        costs = pow2(normalized) + 0.1 * pow2(theta_dot) + 0.001 * pow2(u)
+        angle_sq, speed_sq = pow2(np.stack((normalized, theta_dot)))
+        costs = angle_sq + 0.1 * speed_sq + 0.001 * pow2(u)
         acceleration = self._gravity_term * np.sin(theta) + self._torque_term * u
         new_theta_dot = np.minimum(
             np.maximum(theta_dot + acceleration * self._dt, -self._max_speed), self._max_speed

@@ -84,11 +84,12 @@ def test_kill_9_at_any_moment_then_resume_equals_straight(tmp_path, straight, ro
     run_dir = tmp_path / "populations" / "k"
     proc = start(tmp_path)
     deadline = time.time() + 30
-    while (
-        rows_written(run_dir) < rows or not checkpoint.saved(run_dir)
-    ) and time.time() < deadline:
+    seen, changed, period = 0, time.time(), 0.05  # a generation's time, as the rows appear
+    while (seen < rows or not checkpoint.saved(run_dir)) and time.time() < deadline:
+        if (now := rows_written(run_dir)) != seen:
+            seen, changed, period = now, time.time(), time.time() - changed
         time.sleep(0.001)
-    time.sleep(random.Random(rows).random() * 0.05)  # somewhere inside the next generation
+    time.sleep(random.Random(rows).random() * min(period, 0.05))  # inside the next generation
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
     assert rows_written(run_dir) < 12, "the kill should land before the run ends"

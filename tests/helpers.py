@@ -151,7 +151,8 @@ def signed(header: dict, payload: bytes) -> bytes:
     """A record file of any header and payload, with the checksum `store.load` expects."""
     canonical = json.dumps(header, sort_keys=True, separators=(",", ":")).encode()
     digest = hashlib.sha256(canonical + b"\n" + payload).hexdigest()
-    return json.dumps({**header, "sha256": digest}, sort_keys=True).encode() + b"\n" + payload
+    line = json.dumps({**header, "sha256": digest}, sort_keys=True, separators=(",", ":"))
+    return line.encode() + b"\n" + payload
 
 
 def planted_files():

@@ -1,4 +1,10 @@
-"""Runs saved by the flat-layout code (commit 48d011a) load, evaluate and resume identically."""
+"""Runs saved by the flat-layout code (commit 48d011a) load, evaluate and resume identically.
+
+Identically means bit for bit, which holds only between machines whose numerical kernels agree
+(`evolve.core.machine`): `expected.json` lists the machines its numbers were verified on
+(`verified_on`). Elsewhere the tests still load, evaluate and resume every run, and skip only the
+comparison of the numbers, saying why.
+"""
 
 import hashlib
 import json
@@ -6,33 +12,58 @@ import shutil
 from pathlib import Path
 
 import pytest
-from helpers import history
+from helpers import history, signed
 
 import evolve
+from evolve.core import machine
 
 LEGACY = Path(__file__).parent / "data" / "legacy-runs"
 EXPECTED = json.loads((LEGACY / "expected.json").read_text())
+RUNS = sorted(name for name in EXPECTED if name != "verified_on")
+KEYS = machine.keys_for("gymnasium.envs.classic_control")  # what these runs' results depend on
+
+
+def unless_verified_here() -> None:
+    """Skip the bit-identity part where this machine is none of those the numbers hold on."""
+    differences = [machine.differences(m, keys=KEYS) for m in EXPECTED["verified_on"]]
+    if all(differences):
+        closest = min(differences, key=len)
+        pytest.skip(f"bit-identity holds on the verified machines only; here {'; '.join(closest)}")
 
 
 @pytest.fixture
 def legacy(tmp_path):
     """A copy of the saved runs (a resume writes into its run directory)."""
-    for name in EXPECTED:
+    for name in RUNS:
         shutil.copytree(LEGACY / name, tmp_path / name)
     return tmp_path
 
 
-@pytest.mark.parametrize("name", sorted(EXPECTED))
+def as_saved_then(champion: bytes) -> bytes:
+    """The champion file as the flat-layout code wrote it: without the machine record."""
+    line, _, payload = champion.partition(b"\n")
+    header = json.loads(line)
+    del header["sha256"], header["made_on"]
+    return signed(header, payload)
+
+
+@pytest.mark.parametrize("name", RUNS)
 def test_a_legacy_run_loads_and_evaluates_as_before(legacy, name):
     run = evolve.load_run(legacy / name)
     assert run.config.run.algorithm == name.split("-")[0] and len(run.history["generation"]) == 2
     result = evolve.evaluate(run, episodes=10)
+    assert set(result) == set(EXPECTED[name]["evaluate"]) and result["episodes"] == 10
+    unless_verified_here()
     assert result == EXPECTED[name]["evaluate"] | {"policy": f"champion of {name}"}
 
 
-@pytest.mark.parametrize("name", sorted(EXPECTED))
+@pytest.mark.parametrize("name", RUNS)
 def test_a_legacy_run_resumes_to_the_same_history_and_champion(legacy, name):
     evolve.resume(legacy / name, generations=4)
-    assert history(legacy / name) == EXPECTED[name]["resumed_history"]
-    champion = (legacy / name / "champion.evolve").read_bytes()
+    resumed = history(legacy / name)
+    assert resumed[0] == EXPECTED[name]["resumed_history"][0] and len(resumed) == 5
+    assert resumed[1:3] == EXPECTED[name]["resumed_history"][1:3]  # the saved generations
+    unless_verified_here()
+    assert resumed == EXPECTED[name]["resumed_history"]
+    champion = as_saved_then((legacy / name / "champion.evolve").read_bytes())
     assert hashlib.sha256(champion).hexdigest() == EXPECTED[name]["resumed_champion_sha256"]

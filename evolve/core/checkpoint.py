@@ -8,8 +8,9 @@ run and when a run is interrupted; the newest `run.keep_checkpoints` intact ones
 A checkpoint holds the algorithm's state (its arrays and its RNG state), the champion, the cumulative
 counters (env steps, evaluations, seconds), the observation statistics of a normalising run, and
 the history position (= its generation: the rows of `history.csv` and of the algorithm's record
-files beyond it are dropped on resume and computed again, identically), and the config its results
-depend on (`pinned`: a resume from it refuses an edited `config.toml`).
+files beyond it are dropped on resume and computed again, identically), the config its results
+depend on (`pinned`: a resume from it refuses an edited `config.toml`), and the machine it was
+made on (`machine.record`: a resume elsewhere warns that it will not be bit-identical).
 
 A checkpoint is intact when its file verifies (`store.load`), its fields have the types and ranges
 of `_FIELDS`, its generation is its name's and its algorithm the run's. Only intact checkpoints
@@ -31,7 +32,7 @@ import numpy as np
 
 from evolve.algorithms.base import Algorithm
 from evolve.config.sections import show
-from evolve.core import pinned, store
+from evolve.core import machine, pinned, store
 from evolve.core.rundir import CHECKPOINTS
 from evolve.errors import UsageError
 from evolve.policies.normalization import ObsStats
@@ -50,6 +51,10 @@ def _number(v: Any) -> bool:
     return type(v) in (int, float)
 
 
+def _text(v: Any) -> bool:
+    return type(v) is str
+
+
 _FIELDS: dict[str, tuple[str, Callable[[Any], bool]]] = {
     "generation": ("an integer >= 0", _count(0)),
     "env_steps": ("an integer >= 0", _count(0)),
@@ -64,9 +69,10 @@ _FIELDS: dict[str, tuple[str, Callable[[Any], bool]]] = {
     "algorithm": ("a string", lambda v: type(v) is str),
     "algorithm_state": ("an object", lambda v: type(v) is dict),
     "config": ("an object", lambda v: type(v) is dict),
+    "made_on": ("an object of strings", lambda v: type(v) is dict and all(map(_text, v.values()))),
 }
 """A checkpoint's fields: what each must be, and the test of it."""
-_SINCE = {"eval_seconds", "config"}  # fields older checkpoints lack
+_SINCE = {"eval_seconds", "config", "made_on"}  # fields older checkpoints lack
 
 
 @dataclass
@@ -85,6 +91,7 @@ class Progress:
     champion_eval_return: float | None = None  # its latest held-out return
     finished: str = ""  # why the run stopped ("solved", ...); empty while it can go on
     obs_stats: ObsStats | None = None  # with `policy.normalize_obs`: what training rollouts saw
+    made_on: dict[str, str] | None = None  # the machine of the checkpoint it was restored from
 
 
 class Verdicts:
@@ -170,6 +177,7 @@ def save(
         "algorithm": algorithm.name,
         "algorithm_state": algo_meta,
         "config": config,
+        "made_on": machine.record(),
     }
     path = path_for(run_dir, progress.generation)
     path.parent.mkdir(exist_ok=True)
@@ -295,6 +303,7 @@ def _read(
         champion_eval_return=meta["champion_eval_return"],
         finished=meta["finished"],
         obs_stats=obs_stats,
+        made_on=meta.get("made_on"),
     )
 
 

@@ -29,7 +29,7 @@ from evolve.algorithms import ALGORITHMS
 from evolve.algorithms.base import Algorithm
 from evolve.algorithms.shaping import ranking
 from evolve.config import Config
-from evolve.core import checkpoint, history, pinned, rundir, seeding, store
+from evolve.core import checkpoint, history, machine, pinned, rundir, seeding, store
 from evolve.core.checkpoint import Progress
 from evolve.core.history import CsvAppender, HistoryWriter, Row, statistics
 from evolve.core.reporters import Reporter
@@ -172,6 +172,7 @@ class Session:
             )
         else:
             self.progress = restored
+            self._warn_if_made_elsewhere(restored.made_on)
         done, limit = self.progress.generation, self.config.run.generations
         if limit < done:
             raise UsageError(
@@ -191,6 +192,20 @@ class Session:
         if self.progress.champion is not None:
             self._save_champion()
         log.info("resumed into generation %d", self.progress.generation)
+
+    def _warn_if_made_elsewhere(self, made_on: dict[str, str] | None) -> None:
+        """One warning when the checkpoint was made on a machine whose results may differ."""
+        if made_on is None:  # written before checkpoints recorded it
+            return
+        keys = machine.keys_for(self.evaluator.setup.info.entry_point)
+        changes = machine.differences(made_on, keys=keys)
+        if changes:
+            log.warning(
+                "run %s was made on another machine (%s): its continuation here will not be "
+                "bit-identical to one there",
+                self.run_dir.name,
+                "; ".join(changes),
+            )
 
     def obs_filter(self) -> ObsFilter | None:
         """What the policies of the next evaluation see of an observation (None: all of it)."""
@@ -433,6 +448,7 @@ class Session:
             "eval_return": p.champion_eval_return,
             "env": self.config.env.id,
             "algorithm": self.config.run.algorithm,
+            "made_on": machine.record(),
         }
         with self._writing(rundir.CHAMPION_FILE):
             store.save_champion(self.run_dir, p.champion, meta)

@@ -38,9 +38,14 @@ class EnvInfo:
         return int(self.observation_space.shape[0])
 
     @property
+    def entry_point(self) -> object:
+        """What gymnasium registered the env with (a `module:Class` string, or a callable)."""
+        return gym.spec(registry_id(self.id)).entry_point
+
+    @property
     def reusable(self) -> bool:
         """Whether an instance gives the same episode for a seed whatever it played before."""
-        return str(gym.spec(registry_id(self.id)).entry_point) not in HISTORY_DEPENDENT
+        return str(self.entry_point) not in HISTORY_DEPENDENT
 
 
 _LOG = logging.getLogger(__name__)

@@ -6,10 +6,11 @@ champion's held-out return (`run.eval_episodes` fresh episodes) reaches the pres
 env-step budget, or `--minutes` of wall-clock (a reporter stops it). The table gives, per
 algorithm, how many seeds reached the target, the medians over those of training env steps,
 training episodes and training seconds (held-out evaluations excluded) to the target, the wall
-seconds of the run (its own clock, held-out evaluations included), and the
-last held-out return of every run (mean +- std), with the best one measured.
+seconds of the run (its own clock, held-out evaluations included), each with the worst seed's
+value beside it ("not reached" when a seed did not reach the target), and the last held-out
+return of every run (mean +- std), with the best one measured.
 
-    python benchmarks/solves.py lunarlander --seeds 3                       # the preset's ES
+    python benchmarks/solves.py lunarlander                                 # 10 seeds
     python benchmarks/solves.py lunarlander --algos ga,neat,reinforce,openai-es,pgpe,cma-es,ars
     python benchmarks/solves.py bipedalwalker --algos cma-es,pgpe --minutes 30 --seeds 1
     python benchmarks/solves.py --smoke
@@ -61,16 +62,19 @@ def one_run(
 
 
 def median_of(runs: list[dict[str, Any]], key: str, fmt: str) -> str:
-    """The median of a value over the runs that reached the target, formatted; `-` for none."""
+    """The median of a value over the runs that reached the target, and the worst seed's."""
     values = [r[key] for r in runs if r["solved"]]
-    return format(statistics.median(values), fmt) if values else "-"
+    if not values:
+        return "-"
+    worst = format(max(values), fmt) if len(values) == len(runs) else "not reached"
+    return f"{format(statistics.median(values), fmt)} (worst {worst})"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("preset", nargs="?", default="lunarlander")
     parser.add_argument("--algos", help="comma-separated (default: the preset's algorithm)")
-    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--minutes", type=float, default=30.0, help="wall-clock limit per run")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")

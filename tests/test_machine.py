@@ -54,12 +54,12 @@ def test_a_resume_elsewhere_warns_once_in_one_line_and_gives_the_same_run(tmp_pa
     straight = history(tiny_run(tmp_path, "straight").path)
     run_dir = tiny_run(tmp_path, "moved", generations=2).path
     newest = checkpoint.saved(run_dir)[0]
-    made_elsewhere(newest, numpy="1.0.0", numpy_cpu_features="X86_V3")
+    made_elsewhere(newest, numpy="1.0.0", numpy_cpu_features="SSE3 (a test)")
     here = machine.record()
     warnings = resume_warnings(caplog, run_dir)
     assert warnings == [
         f"run moved was made on another machine (numpy 1.0.0 -> {here['numpy']}; "
-        f"numpy_cpu_features X86_V3 -> {here['numpy_cpu_features']}): its continuation here "
+        f"numpy_cpu_features SSE3 (a test) -> {here['numpy_cpu_features']}): its continuation here "
         "will not be bit-identical to one there"
     ]
     assert history(run_dir) == straight  # only a warning: the same machine, in truth

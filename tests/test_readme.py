@@ -12,4 +12,7 @@ def test_the_python_api_example_runs(tmp_path, monkeypatch):
     assert code is not None
     monkeypatch.chdir(tmp_path)
     exec(compile(code.group(1), "README.md", "exec"), {})
-    assert (tmp_path / "populations" / "api-demo" / "champion.evolve").exists()
+    runs = list((tmp_path / "populations").iterdir())
+    assert len(runs) == 1 and (runs[0] / "champion.evolve").exists()
+    exec(compile(code.group(1), "README.md", "exec"), {})  # again: a new run, not a clash
+    assert len(list((tmp_path / "populations").iterdir())) == 2

@@ -56,6 +56,13 @@ def start_cli(*args, cwd, env=None, **kwargs):
     )
 
 
+def file_size_limit(limit):
+    """A `preexec_fn` capping the files a subprocess writes at `limit` bytes (RLIMIT_FSIZE)."""
+    import resource
+
+    return lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+
 LONG_RUN = ["run", "--generations", "100000", "--target", "inf"]
 
 

@@ -1,12 +1,13 @@
 """Fitness figures: the plotted data is the history, every x axis, formats, aggregation, bad input."""
 
 import math
+import os
 import signal
 import subprocess
 
 import numpy as np
 import pytest
-from helpers import LONG_RUN, run_cli, start_cli, wait_for_rows
+from helpers import LONG_RUN, file_size_limit, run_cli, start_cli, wait_for_rows
 from matplotlib.colors import to_rgba
 
 from evolve.core.history import COLUMNS
@@ -345,3 +346,32 @@ def test_target_and_reward_threshold_lines(tmp_path, target, lines):
         if line.get_gid() in ("target", "threshold")
     }
     assert drawn == lines
+
+
+def test_a_figure_that_cannot_be_written_whole_leaves_the_previous_one_intact(tmp_path):
+    write_run(tmp_path / "populations", "a", history_rows(6))
+    assert run_cli("plot", "a", "--out", "fig.png", cwd=tmp_path).returncode == 0
+    before = (tmp_path / "fig.png").read_bytes()
+    assert len(before) > 20_000
+    result = run_cli(
+        "plot",
+        "a",
+        "--x",
+        "seconds",
+        "--out",
+        "fig.png",
+        cwd=tmp_path,
+        preexec_fn=file_size_limit(20_000),
+    )
+    assert one_line_error(result) == "evolve: error: --out fig.png: cannot write: File too large"
+    assert (tmp_path / "fig.png").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig.png", "populations"]  # no temp file
+
+
+def test_figures_get_the_mode_open_would_give_them(tmp_path):
+    out = style.save(
+        plotting.figure([write_run(tmp_path, "a", history_rows(3))]), tmp_path / "f.svg"
+    )
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask

@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import run_cli
+from helpers import file_size_limit, run_cli
 from PIL import Image
 
 from evolve.errors import UsageError
@@ -106,3 +106,16 @@ def test_bad_replay_arguments(runs, tmp_path, run, kwargs, expected):
         replay.replay_gif(runs / "populations" / run, **kwargs)
     assert expected in str(error.value).replace(str(tmp_path) + "/", "")
     assert not list(tmp_path.iterdir())
+
+
+def test_a_gif_that_cannot_be_written_whole_leaves_the_previous_one_intact(runs, tmp_path):
+    out = tmp_path / "cart.gif"
+    assert run_cli("replay", "cart", "--out", out, cwd=runs).returncode == 0
+    before = out.read_bytes()
+    assert len(before) > 20_000
+    limit = file_size_limit(20_000)
+    result = run_cli("replay", "cart", "--seed", "1", "--out", out, cwd=runs, preexec_fn=limit)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip() == f"evolve: error: --out {out}: cannot write: File too large"
+    assert out.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["cart.gif"]  # no temp file left

@@ -44,12 +44,17 @@ class CorruptFile(UsageError):
     """A record file that is missing, truncated, altered or not ours."""
 
 
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write `data` to `path` so that readers see the old or the new content, never a mix."""
+def atomic_write(path: Path, data: bytes, mode: int | None = None) -> None:
+    """Write `data` to `path` so that readers see the old or the new content, never a mix.
+
+    `mode`: the file's permission bits (default: the temp file's own, 0o600).
+    """
     directory = path.parent
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
+            if mode is not None:
+                os.fchmod(f.fileno(), mode)
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
@@ -58,6 +63,16 @@ def atomic_write(path: Path, data: bytes) -> None:
         Path(tmp).unlink(missing_ok=True)
         raise
     fsync_directory(directory)
+
+
+def write_output(path: Path, data: bytes) -> None:
+    """Write a file the user asked for (a figure, a GIF) atomically, as `open()` would mode it.
+
+    A full disk or a file-size limit then leaves the previous file intact, never a truncated one.
+    """
+    umask = os.umask(0o022)  # reading the umask means setting it; put back at once
+    os.umask(umask)
+    atomic_write(path, data, mode=0o666 & ~umask)
 
 
 def fsync_directory(directory: Path) -> None:

@@ -8,6 +8,7 @@ how the episode ended and is held a little longer. The episode seed comes from
 plays. Nothing is unpickled: the champion is read through `evolve.core.store.load_champion`.
 """
 
+import io
 import math
 import os
 from collections.abc import Callable
@@ -26,6 +27,7 @@ from evolve.core.results import saved_config
 from evolve.envs import EnvInfo, checks
 from evolve.errors import EnvFault, UsageError
 from evolve.evaluation import Setup
+from evolve.viz.style import write_out
 
 HEADER = 60  # pixels of the two-line text strip above each frame
 HOLD_SECONDS = 1.5  # how long the last frame stays before the GIF loops
@@ -228,19 +230,17 @@ class GifWriter:
         frame_ms = max(20, 10 * round(100 / fps))  # GIF delays count hundredths of a second
         durations = [frame_ms] * len(self.images)
         durations[-1] = max(frame_ms, int(HOLD_SECONDS * 1000))
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self.images[0].save(
-                path,
-                format="GIF",
-                save_all=True,
-                append_images=self.images[1:],
-                duration=durations,
-                loop=0,
-                disposal=1,
-            )
-        except OSError as exc:
-            raise UsageError(f"--out {path}: cannot write: {exc.strerror or exc}") from exc
+        buffer = io.BytesIO()
+        self.images[0].save(
+            buffer,
+            format="GIF",
+            save_all=True,
+            append_images=self.images[1:],
+            duration=durations,
+            loop=0,
+            disposal=1,
+        )
+        write_out(path, buffer.getvalue())
 
 
 def replay_gif(run_dir: Path, out: Path, seed: int = 0, fps: float | None = None) -> Replay:

@@ -4,6 +4,7 @@ Figures are built on matplotlib's Agg canvas, never through pyplot, so importing
 selects a backend and nothing opens a window.
 """
 
+import io
 import os
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
+from evolve.core import store
 from evolve.errors import UsageError
 
 FORMATS = (".png", ".svg", ".pdf")
@@ -79,12 +81,24 @@ def check_out(path: str | os.PathLike[str]) -> Path:
 def save(fig: Figure, path: str | os.PathLike[str]) -> Path:
     """Write the figure; the format follows the extension (`.png`, `.svg`, `.pdf`)."""
     out = check_out(path)
+    suffix = out.suffix.lower()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=suffix[1:], dpi=PNG_DPI, metadata=_metadata(suffix))
+    write_out(out, buffer.getvalue())
+    return out
+
+
+def write_out(out: Path, data: bytes) -> None:
+    """Write an output file (its folder made if needed) atomically: never left half-written.
+
+    Raises:
+        UsageError: it cannot be written (no permission, a full disk, a file-size limit).
+    """
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=PNG_DPI, metadata=_metadata(out.suffix.lower()))
+        store.write_output(out, data)
     except OSError as exc:
         raise UsageError(f"--out {out}: cannot write: {exc.strerror or exc}") from exc
-    return out
 
 
 def _metadata(suffix: str) -> dict[str, Any]:

@@ -27,12 +27,15 @@ def _cli_env():
     )
 
 
-def run_cli(*args, cwd, timeout=120, **kwargs):
-    """Run the `evolve` CLI in a subprocess, with the test envs importable."""
+def run_cli(*args, cwd, timeout=120, env=None, **kwargs):
+    """Run the `evolve` CLI in a subprocess, with the test envs importable.
+
+    `env`: its environment, instead of the tests' own (`_cli_env`).
+    """
     return subprocess.run(
         [sys.executable, "-m", "evolve", *map(str, args)],
         cwd=cwd,
-        env=_cli_env(),
+        env=_cli_env() if env is None else env,
         capture_output=True,
         text=True,
         timeout=timeout,
@@ -61,6 +64,23 @@ def file_size_limit(limit):
     import resource
 
     return lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+
+def without_modules(shims, *modules):
+    """A CLI environment in which importing `modules` fails as if they were not installed.
+
+    Each module is shadowed, in the folder `shims` put first on the path, by a package raising
+    the `ModuleNotFoundError` Python raises for a missing one.
+    """
+    for module in modules:
+        package = Path(shims) / module
+        package.mkdir(parents=True, exist_ok=True)
+        (package / "__init__.py").write_text(
+            f"raise ModuleNotFoundError({f'No module named {module!r}'!r}, name={module!r})\n"
+        )
+    env = _cli_env()
+    env["PYTHONPATH"] = os.pathsep.join([str(shims), env["PYTHONPATH"]])
+    return env
 
 
 LONG_RUN = ["run", "--generations", "100000", "--target", "inf"]

@@ -54,6 +54,14 @@ def _mujoco_warning(message: str) -> None:
         _LOG.warning("MuJoCo: %s", message.strip())
 
 
+def uses_mujoco(env_id: str) -> bool:
+    """Whether a registered env is one of gymnasium's MuJoCo envs (nothing is imported)."""
+    try:
+        return "mujoco" in str(gym.spec(registry_id(env_id)).entry_point)
+    except gym.error.Error:
+        return False
+
+
 def _route_mujoco_warnings(env_id: str) -> None:
     """Before a MuJoCo env is made, route MuJoCo's C-level warnings to the log.
 
@@ -61,11 +69,33 @@ def _route_mujoco_warnings(env_id: str) -> None:
     and MuJoCo would print that, and write it into `MUJOCO_LOG.TXT` in the current directory,
     for every env made.
     """
-    if "mujoco" not in str(gym.spec(registry_id(env_id)).entry_point):
+    if not uses_mujoco(env_id):
         return
     mujoco = importlib.import_module("mujoco")
     if mujoco.get_mju_user_warning() is None:
         mujoco.set_mju_user_warning(_mujoco_warning)
+
+
+EXTRAS = {"Box2D": ("Box2D", "box2d"), "mujoco": ("MuJoCo", "mujoco")}
+"""Modules some gymnasium envs need -> (what they are, the evolve extra that installs them)."""
+
+
+def _missing_extra(exc: BaseException) -> UsageError | None:
+    """The install hint for an env that failed to be made because an extra is not installed.
+
+    gymnasium reports a missing Box2D or MuJoCo as `DependencyNotInstalled` raised from the
+    `ModuleNotFoundError` (evolve imports `mujoco` itself, which raises the latter directly):
+    the module is found along the chain of causes, whichever it is.
+    """
+    cause: BaseException | None = exc
+    while cause is not None:
+        if isinstance(cause, ModuleNotFoundError) and cause.name:
+            top = cause.name.split(".")[0]
+            if top in EXTRAS:
+                what, extra = EXTRAS[top]
+                return UsageError(f"{what} is not installed: pip install 'evolve[{extra}]'")
+        cause = cause.__cause__ or cause.__context__
+    return None
 
 
 def registry_id(env_id: str) -> str:
@@ -127,10 +157,15 @@ def describe(env_id: str, kwargs: dict[str, Any] | None = None) -> EnvInfo:
     try:
         _route_mujoco_warnings(env_id)
         env = gym.make(env_id, disable_env_checker=True, **kwargs)
-    except gym.error.Error as exc:
-        raise UsageError(str(exc)) from exc
-    except (TypeError, ValueError) as exc:
-        raise UsageError(f"bad env keyword arguments {kwargs}: {exc}") from exc
+    except Exception as exc:
+        missing = _missing_extra(exc)
+        if missing is not None:
+            raise missing from exc
+        if isinstance(exc, gym.error.Error):
+            raise UsageError(str(exc)) from exc
+        if isinstance(exc, (TypeError, ValueError)):
+            raise UsageError(f"bad env keyword arguments {kwargs}: {exc}") from exc
+        raise
     try:
         obs_space = _check_spaces(env.observation_space, env.action_space)
         return EnvInfo(

@@ -1,4 +1,4 @@
-"""A MuJoCo env through evolve's evaluation returns what gymnasium itself gives the same policy.
+"""MuJoCo envs: evolve's evaluation returns what gymnasium gives, and replays render headless.
 
 The check behind the ARS benchmark's comparison with a plain numpy ARS (`benchmarks/mujoco_ars.py`):
 evolve's linear policies on normalised observations, played by its pool on a loop of single
@@ -6,13 +6,17 @@ envs, must score exactly what a hand-written gymnasium loop scores with the same
 filter and reset seeds, so that any difference between the two ARS runs lies elsewhere.
 """
 
+import os
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
-from helpers import setup_for
+from helpers import one_line_error, run_cli, setup_for
 
 from evolve.evaluation import Evaluator, PlayOptions
 from evolve.policies.normalization import ObsStats
+from evolve.viz import headless
 
 pytest.importorskip("mujoco")
 
@@ -50,3 +54,51 @@ def test_evolves_returns_are_gymnasiums_for_a_normalised_linear_policy(env_id):
     env = gym.make(env_id, max_episode_steps=STEPS)
     expected = [by_hand(env, p, obs_filter, s[0]) for p, s in zip(params, seeds, strict=True)]
     assert result.returns.ravel().tolist() == expected
+
+
+@pytest.fixture(scope="module")
+def hopper(tmp_path_factory):
+    """A populations folder with `hop`, a one-generation Hopper-v5 run of 20-step episodes."""
+    root = tmp_path_factory.mktemp("hopper")
+    made = run_cli(
+        "run",
+        "hopper",
+        "--name",
+        "hop",
+        "--generations",
+        "1",
+        "--max-episode-steps",
+        "20",
+        cwd=root,
+    )
+    assert made.returncode == 0, made.stderr
+    return root
+
+
+def headless_env(**more):
+    """The CLI's environment without a display or a `MUJOCO_GL`, plus `more`."""
+    env = {
+        k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MUJOCO_GL")
+    }
+    env["PYTHONPATH"] = os.pathsep.join([str(Path(__file__).parent), env.get("PYTHONPATH", "")])
+    return {**env, **more}
+
+
+def test_a_mujoco_replay_without_a_display_picks_a_headless_backend(hopper):
+    if all(headless._try(backend)[0] for backend in headless.HEADLESS):
+        pytest.skip("neither EGL nor OSMesa makes an OpenGL context on this machine")
+    result = run_cli("replay", "hop", "--out", "hop.gif", cwd=hopper, env=headless_env())
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == "" and "21 frames" in result.stdout
+    assert (hopper / "hop.gif").read_bytes().startswith(b"GIF89a")
+
+
+@pytest.mark.parametrize("backend", headless.BACKENDS)
+def test_a_users_mujoco_gl_that_cannot_render_is_one_line_and_kept(hopper, backend):
+    if backend != "glfw" and headless._try(backend)[0] == 0:
+        pytest.skip(f"{backend} makes an OpenGL context on this machine")
+    env = headless_env(MUJOCO_GL=backend)  # GLFW cannot without a display
+    line = one_line_error(run_cli("replay", "hop", "--out", "x.gif", cwd=hopper, env=env))
+    assert line.startswith(f"evolve: error: MUJOCO_GL={backend} cannot render Hopper-v5 here (")
+    assert line.endswith("or unset MUJOCO_GL for evolve to choose")
+    assert not (hopper / "x.gif").exists()

@@ -1,16 +1,15 @@
 """The champion in motion: one greedy episode rendered headless to an animated GIF.
 
-The env is made with `render_mode="rgb_array"` (gymnasium's classic-control envs draw with pygame,
-run here with SDL's dummy video and audio drivers, so no display is needed). Each frame gets a
-header strip with the env, the episode seed, the step and the return so far; the last frame says
-how the episode ended and is held a little longer. The episode seed comes from
+The env is made with `render_mode="rgb_array"`, headless (`evolve.viz.headless`: SDL's dummy
+drivers for pygame, and for MuJoCo an OpenGL backend that works without a display). Each frame
+gets a header strip with the env, the episode seed, the step and the return so far; the last
+frame says how the episode ended and is held a little longer. The episode seed comes from
 `evolve.core.seeding.evaluate_episode_seeds(seed, 1)`, the first episode `evolve evaluate --seed SEED`
 plays. Nothing is unpickled: the champion is read through `evolve.core.store.load_champion`.
 """
 
 import io
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +26,7 @@ from evolve.core.results import saved_config
 from evolve.envs import EnvInfo, checks
 from evolve.errors import EnvFault, UsageError
 from evolve.evaluation import Setup
+from evolve.viz import headless
 from evolve.viz.style import write_out
 
 HEADER = 60  # pixels of the two-line text strip above each frame
@@ -74,13 +74,6 @@ class Replay:
         return "terminated" if self.terminated else "step limit reached"
 
 
-def _headless() -> None:
-    """SDL's dummy drivers and no pygame banner; set before pygame is first imported."""
-    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-    os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
-    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-
-
 def _frame(env: gym.Env[Any, Any], env_id: str) -> np.ndarray:
     try:
         frame = env.render()
@@ -125,10 +118,10 @@ def record(run_dir: Path, seed: int = 0, on_frame: FrameSink | None = None) -> R
     """
     if seed < 0:
         raise UsageError(f"--seed {seed}: must be >= 0")
+    headless.prepare(config.load_file(run_dir / rundir.CONFIG_FILE).env.id)  # before the env
     cfg, info = saved_config(run_dir)
     best = champion.load(run_dir, Setup.from_config(cfg, info))
     episode_seed = seeding.evaluate_episode_seeds(seed, 1)[0]
-    _headless()
     _check_renders(info, cfg.env.max_episode_steps)
     try:
         env = gym.make(

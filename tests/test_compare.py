@@ -4,6 +4,7 @@ import numpy as np
 from helpers import run_cli
 
 import evolve
+from evolve.viz import compare as comparison
 
 
 def test_compare_end_to_end_on_a_tiny_budget(tmp_path):
@@ -63,3 +64,45 @@ def test_eval_every_steps_measures_each_time_the_steps_pass_a_multiple(tmp_path)
     crossed = steps[1:] // 300 > steps[:-1] // 300
     assert crossed.any() and not crossed.all()
     assert np.array_equal(~np.isnan(history["eval_return"]), crossed)
+
+
+def test_a_run_that_never_measured_a_heldout_return_keeps_the_table_and_figure():
+    measured = comparison.Curve(
+        comparison.Job("ga", 0, "a"),
+        np.array([100.0, 200.0]),
+        np.array([1.0, 2.0]),
+        np.array([10.0, 30.0]),
+        475.0,
+    )
+    never = comparison.Curve(comparison.Job("neat", 0, "b"), *[np.zeros(0)] * 3, 475.0)
+    fig = comparison.figure([measured, never], "CartPole-v1", 200)
+    lines = {line.get_label(): line.get_ydata() for line in fig.axes[0].lines}
+    assert np.isnan(lines["neat (1 seeds)"]).all() and np.nanmax(lines["ga (1 seeds)"]) == 30.0
+    rows = comparison.table([measured, never])
+    assert [(r["algorithm"], r["final_mean"]) for r in rows] == [("ga", 30.0), ("neat", None)]
+    assert "| neat | 0/1 | - | - | - |" in comparison.format_table(rows)
+
+
+def test_compare_of_runs_that_all_fail_prints_its_table_and_writes_its_figure(tmp_path):
+    result = run_cli(
+        "compare",
+        "--env",
+        "fake_envs:Overflowing-v0",  # every individual fails: no champion, no held-out return
+        "--algos",
+        "ga,random",
+        "--seeds",
+        "1",
+        "--max-env-steps",
+        "300",
+        "--out",
+        "cmp.png",
+        "--json",
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr
+    rows = json.loads(result.stdout)
+    assert [(r["algorithm"], r["reached"], r["final_mean"]) for r in rows] == [
+        ("ga", "0/1", None),
+        ("random", "0/1", None),
+    ]
+    assert (tmp_path / "cmp.png").read_bytes().startswith(b"\x89PNG")

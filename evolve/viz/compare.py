@@ -30,6 +30,7 @@ from evolve.core import rundir
 from evolve.core.results import read_history
 from evolve.errors import RunFailure, UsageError
 from evolve.evaluation.pool import TaskLost, WorkerPool
+from evolve.viz.plotting import mean_std
 from evolve.viz.style import PALETTE, SIZE
 
 EVALUATIONS = 30
@@ -134,7 +135,12 @@ def run_all(
 
 
 def _held(curve: Curve, x: str, grid: np.ndarray) -> np.ndarray:
-    """The curve's held-out return at each grid point: the latest one measured by then."""
+    """The curve's held-out return at each grid point: the latest one measured by then.
+
+    NaN before the first, and everywhere for a run that never measured one.
+    """
+    if not curve.returns.size:
+        return np.full(grid.shape, np.nan)
     xs = getattr(curve, x)
     index = np.searchsorted(xs, grid, side="right") - 1
     return np.where(index >= 0, curve.returns[np.maximum(index, 0)], np.nan)
@@ -158,15 +164,7 @@ def figure(curves: list[Curve], env_id: str, budget: int) -> Figure:
         grid = np.linspace(0.0, end, 300)
         for colour, algorithm in zip(PALETTE, algorithms, strict=False):
             group = [c for c in curves if c.job.algorithm == algorithm]
-            values = np.stack([_held(c, x, grid) for c in group])
-            with np.errstate(all="ignore"):
-                counted = (~np.isnan(values)).sum(axis=0)
-                mean = np.where(
-                    counted > 0, np.nanmean(np.where(counted > 0, values, 0), axis=0), np.nan
-                )
-                std = np.where(
-                    counted > 0, np.nanstd(np.where(counted > 0, values, 0), axis=0), np.nan
-                )
+            mean, std = mean_std(np.stack([_held(c, x, grid) for c in group]))
             ax.plot(grid, mean, color=colour, label=f"{algorithm} ({len(group)} seeds)")
             ax.fill_between(grid, mean - std, mean + std, color=colour, alpha=0.2, linewidth=0)
         target = curves[0].target

@@ -292,6 +292,20 @@ def _groups(runs: Sequence[RunHistory]) -> list[list[RunHistory]]:
     return list(groups.values())
 
 
+def mean_std(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and std over axis 0 of the numbers of each column: NaN (and no warning) for none.
+
+    >>> mean, std = mean_std(np.array([[1.0, np.nan], [3.0, np.nan]]))
+    >>> mean.tolist(), std.tolist()
+    ([2.0, nan], [1.0, nan])
+    """
+    empty = np.isnan(values).all(axis=0)
+    filled = np.where(empty, 0.0, values)  # numpy warns of a column of NaN alone
+    with np.errstate(invalid="ignore", over="ignore"):
+        mean, std = np.nanmean(filled, axis=0), np.nanstd(filled, axis=0)
+    return np.where(empty, np.nan, mean), np.where(empty, np.nan, std)
+
+
 def _seeds(seeds: Sequence[int]) -> str:
     """`0-4` for a consecutive range, else `0, 2, 7`.
 

@@ -4,6 +4,7 @@ import math
 import os
 import signal
 import subprocess
+import warnings
 
 import numpy as np
 import pytest
@@ -241,6 +242,19 @@ def test_all_failed_generation_leaves_a_gap(tmp_path):
     rows[2].update(best=math.nan, mean=math.nan, median=math.nan, std=math.nan)
     fig = plotting.figure([write_run(tmp_path, "a", rows)])
     assert np.isnan(by_gid(fig, "a:best").get_ydata()[2])
+
+
+def test_aggregate_of_a_generation_every_run_failed_is_a_gap_without_warnings(tmp_path):
+    dirs = []
+    for seed in range(2):
+        rows = history_rows(4, seed=seed)
+        rows[2].update(best=math.nan, mean=math.nan, median=math.nan, std=math.nan, failed=10)
+        dirs.append(write_run(tmp_path, f"s{seed}", rows, seed=seed))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's "Mean of empty slice" among them
+        fig = plotting.figure(dirs, aggregate=True)
+    best = by_gid(fig, "group0:best").get_ydata()
+    assert np.isnan(best[2]) and not np.isnan(best[[0, 1, 3]]).any()
 
 
 def one_line_error(result):

@@ -365,10 +365,7 @@ def _aggregate(ax: Axes, runs: Sequence[RunHistory], x: str) -> str:
     for k, (group, colour) in enumerate(zip(groups, colours(len(groups)), strict=True)):
         xs, values = align(group, x)
         truncated |= any(run.columns[x][-1] > xs[-1] for run in group)
-        best, mean = values["best"], values["mean"]
-        with np.errstate(all="ignore"):
-            best_mean, best_std = np.nanmean(best, axis=0), np.nanstd(best, axis=0)
-            mean_mean = np.nanmean(mean, axis=0)
+        (best_mean, best_std), (mean_mean, _) = mean_std(values["best"]), mean_std(values["mean"])
         tag = f"group{k}"
         band = ax.fill_between(
             xs,

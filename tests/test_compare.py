@@ -1,7 +1,7 @@
 import json
 
 import numpy as np
-from helpers import run_cli
+from helpers import one_line_error, run_cli
 
 import evolve
 from evolve.viz import compare as comparison
@@ -106,3 +106,11 @@ def test_compare_of_runs_that_all_fail_prints_its_table_and_writes_its_figure(tm
         ("random", "0/1", None),
     ]
     assert (tmp_path / "cmp.png").read_bytes().startswith(b"\x89PNG")
+
+
+def test_compare_refuses_more_seeds_than_its_limit_at_once(tmp_path):
+    result = run_cli("compare", "--seeds", "1000000000", cwd=tmp_path, timeout=30)
+    assert one_line_error(result) == (
+        "evolve: error: --seeds 1000000000: at most 1000 (each seed is one run of every algorithm)"
+    )
+    assert not (tmp_path / "populations").exists()

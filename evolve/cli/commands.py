@@ -141,6 +141,11 @@ def compare(args: argparse.Namespace) -> int:
     for flag, value in (("--seeds", args.seeds), ("--max-env-steps", args.max_env_steps)):
         if value < 1:
             raise UsageError(f"{flag} {value}: must be >= 1")
+    if args.seeds > comparison.MAX_SEEDS:
+        raise UsageError(
+            f"--seeds {args.seeds}: at most {comparison.MAX_SEEDS} (each seed is one run of every "
+            "algorithm)"
+        )
     if args.workers < 0:
         raise UsageError(f"--workers {args.workers}: must be >= 0")
     env = args.env or api.make_config(args.source).env.id

@@ -35,6 +35,8 @@ from evolve.viz.style import PALETTE, SIZE
 
 EVALUATIONS = 30
 """Held-out evaluations along the budget, for the curves."""
+MAX_SEEDS = 1000
+"""The most seeds a comparison runs (each is a run of every algorithm, with its own directory)."""
 
 
 @dataclass(frozen=True)
@@ -121,8 +123,8 @@ def run_all(
     jobs = [
         Job(a, s, f"compare-{short}-{a}-s{s}-{stamp}") for a in algorithms for s in range(seeds)
     ]
-    for job in jobs:  # fail fast on a bad env or algorithm, before any process starts
-        _config(source, env_id, job, budget)
+    for job in jobs[::seeds]:  # fail fast on a bad env or algorithm, before any process starts
+        _config(source, env_id, job, budget)  # (once per algorithm: the seed changes nothing)
     pool = WorkerPool(min(workers, len(jobs)), _noop, retries=1)
     try:
         tasks = [(source, env_id, job, budget, str(parent)) for job in jobs]

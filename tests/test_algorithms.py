@@ -228,6 +228,26 @@ def test_registering_a_non_algorithm_or_a_taken_name_fails():
         evolve.register(GeneticAlgorithm)
 
 
+@pytest.mark.parametrize(
+    "name, why",
+    [
+        ("run", "the config's own [run] section has that name"),
+        ("env", "the config's own [env] section has that name"),
+        ("evaluation", "the config's own [evaluation] section has that name"),
+        ("my algo", "must be a TOML bare key"),
+        ("a.b", "must be a TOML bare key"),
+        ("", "must be a TOML bare key"),
+        (5, "must be a TOML bare key"),
+    ],
+)
+def test_a_name_that_is_a_config_section_or_not_a_toml_key_is_refused(name, why):
+    cls = type("Mine", (HillClimber,), {"name": name})
+    with pytest.raises(ValueError) as error:
+        evolve.register(cls)
+    assert str(error.value).startswith(f"Mine.name = {name!r}: {why}")
+    assert name not in ALGORITHMS.entries
+
+
 def test_the_checker_names_a_broken_clause(tmp_path):
     class Forgetful(HillClimber):
         """Does not save its incumbent: a restored copy goes on differently."""

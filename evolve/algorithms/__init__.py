@@ -15,6 +15,7 @@ starts at once (no numpy, no dataclasses, no typing).
 from __future__ import annotations
 
 import importlib
+import re
 from collections.abc import Iterator, Mapping
 from typing import NamedTuple
 
@@ -90,6 +91,24 @@ def load_target(target: str) -> Any:
     return getattr(importlib.import_module(module), name)
 
 
+def _checked_name(cls: type) -> str:
+    """`cls.name`, if it can name an algorithm: it is its `[NAME]` section and `--algo` value."""
+    from evolve.config.sections import COMMON
+
+    name = getattr(cls, "name", None)
+    if not (isinstance(name, str) and re.fullmatch(r"[A-Za-z0-9_-]+", name)):
+        raise ValueError(
+            f"{cls.__name__}.name = {name!r}: must be a TOML bare key (letters, digits, '_' and "
+            "'-'), as it names the algorithm's config section and run.algorithm's value"
+        )
+    if name in COMMON:
+        raise ValueError(
+            f"{cls.__name__}.name = {name!r}: the config's own [{name}] section has that name; "
+            "choose another"
+        )
+    return name
+
+
 class Registry(Mapping[str, "type[Algorithm]"]):
     """Algorithm names to classes; a class is imported the first time it is looked up."""
 
@@ -130,9 +149,7 @@ class Registry(Mapping[str, "type[Algorithm]"]):
 
         if not (isinstance(cls, type) and issubclass(cls, Algorithm)):
             raise TypeError(f"{cls!r} is not an evolve.algorithms.base.Algorithm subclass")
-        name = getattr(cls, "name", None)
-        if not isinstance(name, str) or not name or "." in name:
-            raise ValueError(f"{cls.__name__}.name must be a non-empty name without dots")
+        name = _checked_name(cls)
         if name in self.entries and not replace:
             raise ValueError(f"an algorithm named {name!r} is already registered")
         self.entries[name] = Entry(cls, flags, plots)

@@ -11,9 +11,11 @@ from evolve.algorithms import ALGORITHMS
 from evolve.algorithms.base import Algorithm
 from evolve.algorithms.checker import ContractError, check_algorithm
 from evolve.algorithms.ga import GASettings, GeneticAlgorithm
+from evolve.algorithms.random_search import RandomSearch
 from evolve.config import Config
 from evolve.config.fields import setting
 from evolve.core import seeding
+from evolve.core.store import CorruptFile
 from evolve.errors import UsageError
 from evolve.policies.heads import BinaryHead
 from evolve.policies.mlp import MLPLayout
@@ -263,6 +265,70 @@ def test_the_checker_names_a_broken_clause(tmp_path):
     with pytest.raises(ContractError, match="restored"):
         check_algorithm(Forgetful, overrides={"forgetful.pop_size": 4}, directory=tmp_path)
     assert "forgetful" not in ALGORITHMS
+
+
+class Broken(RandomSearch):
+    """Random search with one fault, set by a subclass below."""
+
+    name = "broken"
+
+
+def _ask_too_narrow(self):
+    return self.population[:, :-1]
+
+
+def _ask_strings(self):
+    return np.full(self.population.shape, "a")
+
+
+def _tell_refusing_nan(self, fitness, evaluation=None):
+    if np.isnan(fitness).any():
+        raise ValueError("NaN fitness")
+    RandomSearch.tell(self, fitness, evaluation)
+
+
+def _state_with_objects(self):
+    arrays, meta = RandomSearch.state(self)
+    return {**arrays, "junk": np.array([object()], dtype=object)}, meta
+
+
+def _nan_center(self):
+    return np.full((1, self.n_params), np.nan, dtype=np.float32)
+
+
+@pytest.mark.parametrize(
+    "fault, clause, cause",
+    [
+        ({"ask": _ask_too_narrow}, "ask() gives a batch its representation accepts", ValueError),
+        ({"ask": _ask_strings}, "ask() gives a batch its representation accepts", ValueError),
+        ({"tell": _tell_refusing_nan}, "tell() takes failed (NaN) candidates", ValueError),
+        ({"state": _state_with_objects}, "state() survives a checkpoint", CorruptFile),
+        ({"center": _nan_center}, "center() is None or one finite candidate", None),
+        ({"Settings": None}, "Settings is a dataclass, its config section (not None)", None),
+    ],
+)
+def test_a_fault_in_an_algorithm_is_a_contract_error_naming_the_clause(
+    tmp_path, fault, clause, cause
+):
+    cls = type("Faulty", (Broken,), fault)
+    with pytest.raises(ContractError) as error:
+        check_algorithm(cls, overrides={"broken.pop_size": 4}, directory=tmp_path)
+    assert str(error.value).startswith(clause)
+    assert (
+        (error.value.__cause__ is None)
+        if cause is None
+        else isinstance(error.value.__cause__, cause)
+    )
+    assert "broken" not in ALGORITHMS and not list(tmp_path.iterdir())  # before any run
+
+
+def test_the_checker_refuses_what_is_not_an_algorithm_class():
+    for thing in (42, int, "random"):
+        with pytest.raises(ContractError) as error:
+            check_algorithm(thing)  # type: ignore[arg-type]
+        assert str(error.value) == (
+            f"the class checked is an evolve.Algorithm subclass (not {thing!r})"
+        )
 
 
 def test_config_replace_validates_like_a_source():

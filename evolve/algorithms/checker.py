@@ -12,10 +12,12 @@ candidates and another seed others; NaN (failed) candidates and all-NaN generati
 it; its `state()` survives the checkpoint format (JSON metadata and arrays, no pickle) and a
 restored copy goes on exactly as the original; a run interrupted and resumed equals a run that
 never stopped, and a run on 2 worker processes equals a serial one, history and champion alike.
-A broken clause raises `ContractError` naming it.
+A broken clause raises `ContractError` naming it, with what the algorithm's code raised, if it
+raised, as its cause.
 """
 
 import csv
+import dataclasses
 import tempfile
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
@@ -27,7 +29,6 @@ import numpy as np
 from evolve.algorithms import ALGORITHMS
 from evolve.algorithms.base import Algorithm
 from evolve.core import seeding, store
-from evolve.errors import UsageError
 from evolve.policies.base import Batch, Representation
 
 if TYPE_CHECKING:
@@ -44,11 +45,28 @@ def _require(condition: bool, clause: str) -> None:
 
 
 @contextmanager
+def _clause(clause: str) -> Iterator[None]:
+    """A fault raised in the block breaks `clause`: a `ContractError` naming it and the fault.
+
+    Whatever the algorithm's code raises (a ValueError of a badly shaped batch, a TypeError, a
+    `CorruptFile` of a state that is no checkpoint) is its failure of that clause, not the
+    checker's; the original stays attached as the cause.
+    """
+    try:
+        yield
+    except ContractError:
+        raise
+    except Exception as exc:
+        raise ContractError(f"{clause} ({type(exc).__name__}: {exc})") from exc
+
+
+@contextmanager
 def _registered(cls: type[Algorithm]) -> Iterator[None]:
     """`cls` in the registry while the block runs (added for the block if it was not there)."""
     added = cls.name not in ALGORITHMS.entries
     if added:
-        ALGORITHMS.register(cls)
+        with _clause("its name can name an algorithm"):
+            ALGORITHMS.register(cls)
     elif ALGORITHMS[cls.name] is not cls:
         raise ContractError(f"another algorithm is registered as {cls.name!r}")
     try:
@@ -91,10 +109,12 @@ class _Fixture:
 
     def new(self, seed: int = 0) -> Algorithm:
         rng = seeding.algorithm_generator(seed)
-        return self.cls(self.config.algorithm, self.representation, rng)
+        with _clause("it is made from its settings, representation and generator"):
+            return self.cls(self.config.algorithm, self.representation, rng)
 
     def asked(self, algorithm: Algorithm) -> list[dict[str, np.ndarray]]:
-        return _rows(self.representation, self.representation.batch(algorithm.ask()))
+        with _clause("ask() gives a batch its representation accepts (numbers, of its shape)"):
+            return _rows(self.representation, self.representation.batch(algorithm.ask()))
 
     def step(self, algorithm: Algorithm, generation: int, failed: slice | None = None) -> None:
         """Evaluate `algorithm`'s candidates as a session would, and tell it the fitness."""
@@ -124,39 +144,56 @@ def _check_units(fixture: _Fixture) -> None:
         "ask() gives finite candidates",
     )
     _require(_same(first, fixture.asked(algorithm)), "ask() gives the same candidates until tell")
-    center = algorithm.center()
-    if center is not None:
-        _require(len(rep.batch(center)) == 1, "center() is a batch of one candidate")
+    _check_center(rep, algorithm)
     _require(_same(first, fixture.asked(fixture.new())), "the same seed gives the same candidates")
     _require(not _same(first, fixture.asked(fixture.new(1))), "another seed gives others")
 
-    fixture.step(algorithm, 0, failed=slice(None, None, 2))
-    fixture.step(algorithm, 1, failed=slice(None))
+    with _clause("tell() takes failed (NaN) candidates, even a whole generation of them"):
+        fixture.step(algorithm, 0, failed=slice(None, None, 2))
+        fixture.step(algorithm, 1, failed=slice(None))
     after = fixture.asked(algorithm)
     _require(
         all(np.isfinite(a).all() for row in after for a in row.values() if a.dtype.kind == "f"),
         "failed (NaN) candidates, even a whole generation of them, leave the next ask finite",
     )
 
-    arrays, meta = algorithm.state()
-    try:
-        data = store.encode("checkpoint", arrays, {"state": meta})
-    except TypeError as exc:
-        raise ContractError(f"state() metadata is JSON-serialisable ({exc})") from exc
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "state.evolve"
-        path.write_bytes(data)
-        saved_arrays, saved_meta = store.load(path, "checkpoint")
+    saved_arrays, saved_meta = _checkpointed(algorithm)
     copy = fixture.new(seed=12345)
-    copy.restore(saved_arrays, saved_meta["state"])
+    with _clause("restore() takes back what state() gave"):
+        copy.restore(saved_arrays, saved_meta)
     _require(_same(fixture.asked(copy), after), "a restored state() asks what the original asks")
     for generation in (2, 3):
-        fixture.step(algorithm, generation)
-        fixture.step(copy, generation)
+        with _clause("a restored state() goes on exactly as the original"):
+            fixture.step(algorithm, generation)
+            fixture.step(copy, generation)
         _require(
             _same(fixture.asked(copy), fixture.asked(algorithm)),
             "a restored state() goes on exactly as the original",
         )
+
+
+def _check_center(rep: "Representation[Any]", algorithm: Algorithm) -> None:
+    """`center()` is None, or one finite candidate its representation accepts."""
+    clause = "center() is None or one finite candidate its representation accepts"
+    with _clause(clause):
+        center = algorithm.center()
+        if center is None:
+            return
+        rows = _rows(rep, rep.batch(center))
+    finite = all(np.isfinite(a).all() for row in rows for a in row.values() if a.dtype.kind == "f")
+    _require(len(rows) == 1 and finite, clause)
+
+
+def _checkpointed(algorithm: Algorithm) -> tuple[dict[str, np.ndarray], Any]:
+    """The algorithm's `state()`, written as a checkpoint is and read back (arrays, metadata)."""
+    with _clause("state() survives a checkpoint: JSON metadata, arrays of numbers or strings"):
+        arrays, meta = algorithm.state()
+        data = store.encode("checkpoint", arrays, {"state": meta})
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "state.evolve"
+            path.write_bytes(data)
+            saved_arrays, saved_meta = store.load(path, "checkpoint")
+    return saved_arrays, saved_meta["state"]
 
 
 def _check_runs(name: str, overrides: Mapping[str, Any], directory: Path) -> None:
@@ -166,19 +203,25 @@ def _check_runs(name: str, overrides: Mapping[str, Any], directory: Path) -> Non
         cfg = evolve.make_config(None, {**overrides, **changes})
         return evolve.run(cfg, name=run_name, directory=directory).path
 
-    serial = run("serial", **{"evaluation.backend": "serial"})
-    expected = (_history(serial), (serial / "champion.evolve").read_bytes())
-    pooled = run("pooled", **{"evaluation.backend": "process", "evaluation.workers": 2})
+    def outcome(run_dir: Path) -> tuple[list[list[str]], bytes]:
+        return _history(run_dir), (run_dir / "champion.evolve").read_bytes()
+
+    with _clause("a serial run ends with a history and a champion"):
+        expected = outcome(run("serial", **{"evaluation.backend": "serial"}))
+    with _clause("a run on 2 worker processes ends with a history and a champion"):
+        pooled = outcome(
+            run("pooled", **{"evaluation.backend": "process", "evaluation.workers": 2})
+        )
     _require(
-        (_history(pooled), (pooled / "champion.evolve").read_bytes()) == expected,
-        "a run on 2 worker processes equals a serial run (history and champion)",
+        pooled == expected, "a run on 2 worker processes equals a serial run (history and champion)"
     )
     generations = int(overrides["run.generations"])
-    split = run("split", **{"run.generations": generations // 2, "evaluation.workers": 1})
-    evolve.resume(split, generations=generations, workers=3)
+    with _clause("a run resumed from its checkpoint ends with a history and a champion"):
+        split = run("split", **{"run.generations": generations // 2, "evaluation.workers": 1})
+        evolve.resume(split, generations=generations, workers=3)
+        resumed = outcome(split)
     _require(
-        (_history(split), (split / "champion.evolve").read_bytes()) == expected,
-        "a run resumed from its checkpoint equals a run that never stopped",
+        resumed == expected, "a run resumed from its checkpoint equals a run that never stopped"
     )
 
 
@@ -199,7 +242,12 @@ def check_algorithm(
     import evolve
 
     if not (isinstance(cls, type) and issubclass(cls, Algorithm)):
-        raise ContractError(f"{cls!r} is an Algorithm subclass")
+        raise ContractError(f"the class checked is an evolve.Algorithm subclass (not {cls!r})")
+    settings_cls = getattr(cls, "Settings", None)
+    _require(
+        isinstance(settings_cls, type) and dataclasses.is_dataclass(settings_cls),
+        f"Settings is a dataclass, its config section (not {settings_cls!r})",
+    )
     settings = {
         "run.algorithm": cls.name,
         "env.id": env,
@@ -213,11 +261,10 @@ def check_algorithm(
         **(overrides or {}),
     }
     with _registered(cls):
-        try:
+        with _clause("its default settings make a valid config"):
             config = evolve.make_config(None, settings)
-        except UsageError as exc:
-            raise ContractError(f"its default settings make a valid config ({exc})") from exc
-        fixture = _Fixture(cls, config)
+        with _clause("representation_for() gives its candidates' representation for the config"):
+            fixture = _Fixture(cls, config)
         try:
             _check_units(fixture)
         finally:

@@ -32,6 +32,7 @@ _EXPORTS = {
     "register": "evolve.algorithms",
     "check_algorithm": "evolve.algorithms.checker",
     "UsageError": "evolve.errors",
+    "ArgumentError": "evolve.errors",
     "RunFailure": "evolve.errors",
 }
 
@@ -45,7 +46,7 @@ if TYPE_CHECKING:
     from evolve.core.reporters import ProgressLine, Reporter
     from evolve.core.results import Policy, Run, load_run
     from evolve.core.session import Outcome
-    from evolve.errors import RunFailure, UsageError
+    from evolve.errors import ArgumentError, RunFailure, UsageError
 
 
 def __getattr__(name: str) -> object:
@@ -63,6 +64,7 @@ def __dir__() -> list[str]:
 
 __all__ = [
     "Algorithm",
+    "ArgumentError",
     "Config",
     "Outcome",
     "Policy",

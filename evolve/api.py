@@ -22,11 +22,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from evolve.config import Config, Sources, build, load_source, read_toml, resolve
+from evolve.config.fields import argument
 from evolve.core import rundir
 from evolve.core.history import Row
-from evolve.core.reporters import Reporter, as_reporter
+from evolve.core.reporters import Reporter, as_reporters
 from evolve.core.results import Run, load_run, saved_config
-from evolve.errors import UsageError
+from evolve.errors import ArgumentError, UsageError
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -80,8 +81,28 @@ def make_config(
 
 def _as_config(config: Config | PathLike | None) -> tuple[Config, "EnvInfo"]:
     if not isinstance(config, Config):
+        if not (config is None or isinstance(config, (str, os.PathLike))):
+            raise ArgumentError(
+                "config", config, "must be an evolve.Config, a preset name or a TOML file"
+            )
         config = make_config(config)
     return resolve(config)
+
+
+def _path(parameter: str, value: object) -> Path:
+    """A path argument as a `Path`; `ArgumentError` for anything else."""
+    if not isinstance(value, (str, os.PathLike)):
+        raise ArgumentError(parameter, value, "must be a path")
+    return Path(value)
+
+
+def _session_arguments(reporters: object, stop: object) -> list[Reporter]:
+    """`reporters=` and `stop=` of `run` and `resume`, checked before anything is written."""
+    from evolve.core.signals import GracefulStop
+
+    if stop is not None and not isinstance(stop, GracefulStop):
+        raise ArgumentError("stop", stop, "must be an evolve.core.signals.GracefulStop or None")
+    return as_reporters(reporters)
 
 
 def run(
@@ -107,18 +128,22 @@ def run(
     from evolve.core.memory import check_fits
     from evolve.core.runner import execute
 
+    if name is not None:
+        rundir.check_name(name)
+    parent = _path("directory", directory)
+    checked = _session_arguments(reporters, stop)
     cfg, info = _as_config(config)
-    check_fits(cfg, info)  # before the run directory is made
+    check_fits(cfg, info)  # all before the run directory is made
     default = rundir.default_name(cfg.env.id, cfg.run.algorithm, cfg.run.seed)
-    run_dir = rundir.create(Path(directory), name, default)
-    outcome = execute(cfg, info, run_dir, [as_reporter(r) for r in reporters], stop)
+    run_dir = rundir.create(parent, name, default)
+    outcome = execute(cfg, info, run_dir, checked, stop)
     result = load_run(run_dir)
     result.outcome = outcome
     return result
 
 
 def _run_dir(run: "Run | PathLike") -> Path:
-    path = run.path if isinstance(run, Run) else Path(run)
+    path = run.path if isinstance(run, Run) else _path("run", run)
     return rundir.find(path.parent, path.name)
 
 
@@ -146,26 +171,32 @@ def resume(
     Returns:
         The run, read back, with its `outcome`.
     """
+    from evolve.config.sections import COMMON, check_value
     from evolve.core.runner import execute
     from evolve.envs import check_saved_env
 
-    run_dir = _run_dir(run)
-    path = run_dir / rundir.CONFIG_FILE
-    sources = Sources()
-    sources.add_table(read_toml(path), str(path))
     changes = {
         ("run", "generations"): generations,
         ("evaluation", "workers"): workers,
         ("evaluation", "backend"): backend,
         ("evaluation", "ray_address"): ray_address,
     }
+    checked = _session_arguments(reporters, stop)
+    run_dir = _run_dir(run)
+    path = run_dir / rundir.CONFIG_FILE
+    sources = Sources()
+    sources.add_table(read_toml(path), str(path))
     for (section, key), value in changes.items():
         if value is not None:
-            sources.set(section, key, value, f"--{key.replace('_', '-')}")
+            try:
+                value = check_value(COMMON[section], section, key, value)
+            except ValueError as exc:
+                raise ArgumentError(key, value, str(exc)) from None
+            sources.set(section, key, value, f"{key}={value!r}")
     saved = build(sources)
     check_saved_env(saved.env.id, run_dir.name)
     cfg, info = resolve(saved, sources)
-    outcome = execute(cfg, info, run_dir, [as_reporter(r) for r in reporters], stop, resume=True)
+    outcome = execute(cfg, info, run_dir, checked, stop, resume=True)
     result = load_run(run_dir)
     result.outcome = outcome
     return result
@@ -201,19 +232,20 @@ def evaluate(
     from evolve.policies import baselines
     from evolve.policies.base import Actor
 
-    if episodes < 1:
-        raise UsageError(f"--episodes {episodes}: must be >= 1")
-    if seed < 0:
-        raise UsageError(f"--seed {seed}: must be >= 0")
+    episodes = argument("episodes", episodes, int, low=1)
+    seed = argument("seed", seed, int, low=0)
+    for parameter, value in (("policy", policy), ("env", env)):
+        if value is not None:
+            argument(parameter, value, str)
     if (run is None) == (policy is None):
-        raise UsageError("evaluate takes a run NAME or --policy NAME (one of them)")
+        raise UsageError("evaluate takes a run or a policy= (one of them)")
     obs_filter = None
     if run is None:
         env_id = env or "CartPole-v1"
         try:
             info = describe(env_id)
         except UsageError as exc:
-            raise UsageError(f"--env {env_id}: {exc}") from exc
+            raise ArgumentError("env", env_id, str(exc)) from exc
         actor: Actor = baselines.baseline(str(policy), info)
         max_steps = info.max_episode_steps or 1000
         label = f"baseline {policy}"
@@ -223,7 +255,7 @@ def evaluate(
             import_env_module(env)
         cfg, info = saved_config(run_dir)
         if env is not None and env != cfg.env.id:
-            raise UsageError(f"--env {env}: run {run_dir.name} was evolved on {cfg.env.id}")
+            raise ArgumentError("env", env, f"run {run_dir.name} was evolved on {cfg.env.id}")
         best = champion.load(run_dir, Setup.from_config(cfg, info))
         actor, obs_filter = best.actor, best.obs_filter
         max_steps = cfg.env.max_episode_steps
@@ -290,6 +322,11 @@ def plot(
     """
     from evolve.viz import plotting, style
 
+    aggregate = argument("aggregate", aggregate, bool)
+    if out is not None:
+        style.check_out(out)
+    if isinstance(runs, (str, os.PathLike, Run)) or not isinstance(runs, Sequence):
+        raise ArgumentError("runs", runs, "must be a sequence of runs or run directories")
     fig = plotting.figure([_run_dir(r) for r in runs], x=x, aggregate=aggregate)
     if out is not None:
         style.save(fig, out)

@@ -1,15 +1,39 @@
 """The two kinds of failure a user is told about in one line.
 
-`UsageError` is the user's to fix (bad flag, config value, run name): exit 2.
+`UsageError` is the user's to fix (bad flag, config value, run name): exit 2; `ArgumentError`, a
+bad argument of a Python call, is one.
 `RunFailure` stopped a run that was set up correctly (an env that raised, a worker that kept dying,
 a disk that filled up): exit 1.
 """
 
+import os
 import traceback
 
 
 class UsageError(Exception):
     """Bad usage, bad configuration or a bad/missing run: exit code 2, one line on stderr."""
+
+
+class ArgumentError(UsageError):
+    """A bad argument of a Python call, named as the call names it: `episodes=0: must be >= 1`.
+
+    It keeps the parameter, the value and the problem apart, so that the CLI can name the flag
+    that set the value instead (`--episodes 0: must be >= 1`).
+    """
+
+    def __init__(self, parameter: str, value: object, problem: str) -> None:
+        super().__init__(parameter, value, problem)
+        self.parameter = parameter
+        self.value = value
+        self.problem = problem
+
+    def __str__(self) -> str:
+        value = self.value
+        if isinstance(value, (str, os.PathLike)):  # a name or a file: shown whole
+            shown = repr(os.fspath(value))
+        else:
+            shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:57] + "..."
+        return f"{self.parameter}={shown}: {self.problem}"
 
 
 class RunFailure(Exception):

@@ -139,7 +139,7 @@ def test_png_is_sized_for_a_slide(tmp_path):
 
 
 def test_unknown_format_is_refused(tmp_path):
-    with pytest.raises(UsageError, match=r"--out .*fig.jpg: unknown format '.jpg'"):
+    with pytest.raises(UsageError, match=r"^out='.*fig.jpg': unknown format '.jpg'"):
         style.check_out(tmp_path / "fig.jpg")
 
 

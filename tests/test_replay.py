@@ -93,9 +93,11 @@ def test_bad_replays_are_one_line_and_exit_2(runs):
 @pytest.mark.parametrize(
     "run, kwargs, expected",
     [
-        ("cart", {"out": "cart.png"}, "--out cart.png: replays are written as .gif"),
-        ("cart", {"seed": -1}, "--seed -1: must be >= 0"),
-        ("cart", {"fps": 0.0}, "--fps 0: must be between 1 and 50"),
+        ("cart", {"out": "cart.png"}, "out='cart.png': replays are written as .gif"),
+        ("cart", {"seed": -1}, "seed=-1: must be >= 0"),
+        ("cart", {"fps": 0.0}, "fps=0.0: must be >= 1"),
+        ("cart", {"fps": 51}, "fps=51: must be <= 50"),
+        ("cart", {"seed": 1.0}, "seed=1.0: must be an integer"),
         ("fake", {}, "fake_envs:Counter-v0 does not render rgb_array frames"),
     ],
 )

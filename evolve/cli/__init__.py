@@ -15,6 +15,7 @@ env that raised (one line; the traceback goes to the run's log); 130 after Ctrl-
 """
 
 import os
+import re
 import signal
 import sys
 from collections.abc import Sequence
@@ -37,6 +38,35 @@ def main(argv: Sequence[str] | None = None) -> int:
             signal.signal(signum, handler)
 
 
+#: Parameters of the Python API that the CLI's flags set under another name.
+FLAGS = {"directory": "--dir"}
+
+
+def _usage_line(exc: Exception) -> str:
+    """The error's line; a bad argument of an API call is named by the flag that set it.
+
+    >>> from evolve.errors import ArgumentError
+    >>> _usage_line(ArgumentError("episodes", 0, "must be >= 1"))
+    '--episodes 0: must be >= 1'
+    >>> _usage_line(ArgumentError("name", "a b", "a run name is ..."))
+    "--name 'a b': a run name is ..."
+    """
+    from evolve.errors import ArgumentError
+
+    if not isinstance(exc, ArgumentError):
+        return str(exc)
+    flag = FLAGS.get(exc.parameter, "--" + exc.parameter.replace("_", "-"))
+    return f"{flag} {_as_typed(exc.value)}: {exc.problem}"
+
+
+def _as_typed(value: object) -> str:
+    """A flag's value as it was typed; quoted where a shell would need it (spaces, '*', '')."""
+    if isinstance(value, float):
+        return format(value, "g")
+    text = str(os.fspath(value) if isinstance(value, os.PathLike) else value)
+    return text if re.fullmatch(r"[\w@%+=:,./~-]+", text, re.ASCII) else repr(text)
+
+
 def _main(argv: Sequence[str] | None) -> int:
     from evolve.cli.parser import HANDLERS, parser  # after the handlers: Ctrl-C is clean at once
     from evolve.errors import RunFailure, UsageError
@@ -50,7 +80,7 @@ def _main(argv: Sequence[str] | None) -> int:
         np.seterr(all="ignore")  # NaN/inf are detected and reported, not warned about
         return int(load_target(HANDLERS[args.command])(args))
     except UsageError as exc:
-        print(f"evolve: error: {exc}", file=sys.stderr)
+        print(f"evolve: error: {_usage_line(exc)}", file=sys.stderr)
         return 2
     except RunFailure as failure:
         print(f"evolve: error: {failure}", file=sys.stderr)

@@ -92,6 +92,8 @@ def resume(args: argparse.Namespace) -> int:
 def evaluate(args: argparse.Namespace) -> int:
     """`evolve evaluate`."""
     trust_env_module(args)
+    if (args.name is None) == (args.policy is None):
+        raise UsageError("evaluate takes a run NAME or --policy NAME (one of them)")
     target = None if args.name is None else Path(args.dir) / args.name
     result = api.evaluate(
         target, policy=args.policy, env=args.env, episodes=args.episodes, seed=args.seed

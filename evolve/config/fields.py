@@ -1,15 +1,22 @@
 """Declaring a config field once: its default, type and valid range, used to validate every source.
 
+The same rules check the arguments of Python calls (`argument`). Numpy's integers, floats and
+bools stand for Python's, as a value computed in a notebook often is one.
+
 >>> s = setting(5, low=1, doc="episodes per evaluation")
 >>> s.metadata["low"]
 1
 """
 
 import math
+import numbers
+import sys
 import types
 import typing
 from dataclasses import field
 from typing import Any
+
+from evolve.errors import ArgumentError
 
 
 def setting(
@@ -37,7 +44,35 @@ def setting(
         doc: a short description of the key.
 
     """
-    meta: dict[str, Any] = {
+    meta = rules(
+        low=low,
+        high=high,
+        above=above,
+        choices=choices,
+        allow_inf=allow_inf,
+        selected_only=selected_only,
+        doc=doc,
+    )
+    if isinstance(default, (dict, list)):
+        factory = (lambda d=default: dict(d)) if isinstance(default, dict) else None
+        if factory is not None:
+            return field(default_factory=factory, metadata=meta)
+        return field(default=tuple(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def rules(
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    above: float | None = None,
+    choices: tuple[str, ...] | None = None,
+    allow_inf: bool = False,
+    selected_only: bool = False,
+    doc: str = "",
+) -> dict[str, Any]:
+    """The validation rules of a field (see `setting`), as `coerce` reads them."""
+    return {
         "low": low,
         "high": high,
         "above": above,
@@ -46,12 +81,36 @@ def setting(
         "selected_only": selected_only,
         "doc": doc,
     }
-    if isinstance(default, (dict, list)):
-        factory = (lambda d=default: dict(d)) if isinstance(default, dict) else None
-        if factory is not None:
-            return field(default_factory=factory, metadata=meta)
-        return field(default=tuple(default), metadata=meta)
-    return field(default=default, metadata=meta)
+
+
+def argument(parameter: str, value: Any, kind: Any, **checks: Any) -> Any:
+    """A Python call's argument, checked and converted as a config value of `kind` is.
+
+    >>> argument("episodes", 3, int, low=1)
+    3
+    >>> argument("episodes", 0, int, low=1)
+    Traceback (most recent call last):
+    ...
+    evolve.errors.ArgumentError: episodes=0: must be >= 1
+
+    Raises:
+        ArgumentError: naming the parameter, the value and the problem.
+    """
+    converted, problem = coerce(value, kind, rules(**checks))
+    if problem:
+        raise ArgumentError(parameter, value, problem)
+    return converted
+
+
+def _numpy_bool(value: Any) -> bool:
+    """Whether `value` is a numpy bool (numpy is not imported for it: without it, none is)."""
+    numpy = sys.modules.get("numpy")
+    return numpy is not None and isinstance(value, numpy.bool_)
+
+
+def _integer(value: Any) -> bool:
+    """A whole number: an int or a numpy integer, not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 def check_number(value: float, meta: dict[str, Any]) -> str | None:
@@ -75,13 +134,15 @@ def coerce(value: Any, kind: Any, meta: dict[str, Any]) -> tuple[Any, str | None
     if origin in (typing.Union, types.UnionType):
         (kind,) = [a for a in typing.get_args(kind) if a is not type(None)]
     if kind is bool:
-        return value, None if isinstance(value, bool) else "must be true or false"
+        if isinstance(value, bool) or _numpy_bool(value):
+            return bool(value), None
+        return value, "must be true or false"
     if kind is int:
-        if isinstance(value, bool) or not isinstance(value, int):
+        if not _integer(value):
             return value, "must be an integer"
-        return value, check_number(value, meta)
+        return int(value), check_number(int(value), meta)
     if kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             return value, "must be a number"
         return float(value), check_number(float(value), meta)
     if kind is str:
@@ -100,12 +161,12 @@ def coerce(value: Any, kind: Any, meta: dict[str, Any]) -> tuple[Any, str | None
                 if not isinstance(item, str):
                     return value, "must be a list of strings"
                 continue
-            if isinstance(item, bool) or not isinstance(item, int):
+            if not _integer(item):
                 return value, "must be a list of integers"
-            message = check_number(item, meta)
+            message = check_number(int(item), meta)
             if message:
                 return value, f"each item {message}"
-        return tuple(value), None
+        return tuple(item if item_kind is str else int(item) for item in value), None
     if typing.get_origin(kind) is dict:
         if not isinstance(value, dict):
             return value, "must be a table"

@@ -11,10 +11,11 @@ checkpoint, and the outcome's reason is `STOPPED`). A plain function of the row 
 
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, TextIO
 
 from evolve.core.history import Row
+from evolve.errors import ArgumentError
 
 if TYPE_CHECKING:
     from evolve.core.session import Outcome, Session
@@ -61,6 +62,27 @@ def as_reporter(reporter: "Reporter | Callable[[Row], bool | None]") -> Reporter
     if callable(reporter):
         return Callback(reporter)
     raise TypeError(f"a reporter is a Reporter or a function of the row, not {reporter!r}")
+
+
+def as_reporters(reporters: object) -> list[Reporter]:
+    """The `reporters=` argument of a run: a sequence of reporters, each as `as_reporter` makes it.
+
+    Raises:
+        ArgumentError: not a sequence (one reporter alone, say), or an item that is no reporter.
+    """
+    if isinstance(reporters, (Reporter, str, bytes)) or not isinstance(reporters, Sequence):
+        raise ArgumentError(
+            "reporters",
+            reporters,
+            "must be a sequence of reporters (evolve.Reporter, or functions of the row): "
+            "put one in a list",
+        )
+    for reporter in reporters:
+        if not (isinstance(reporter, Reporter) or callable(reporter)):
+            raise ArgumentError(
+                "reporters", reporters, f"{reporter!r} is neither a Reporter nor a function"
+            )
+    return [as_reporter(reporter) for reporter in reporters]
 
 
 def human(n: float) -> str:

@@ -10,7 +10,7 @@ import re
 import time
 from pathlib import Path
 
-from evolve.errors import UsageError
+from evolve.errors import ArgumentError, UsageError
 
 CONFIG_FILE = "config.toml"
 HISTORY_FILE = "history.csv"
@@ -24,14 +24,14 @@ NAME_RULE = "letters, digits, '.', '_' and '-', at most 200, not starting with '
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]{0,199}")
 
 
-def check_name(name: str) -> str:
-    """`name` if it is a safe run name (`NAME_RULE`); `UsageError` otherwise.
+def check_name(name: object) -> str:
+    """`name` if it is a safe run name (`NAME_RULE`); `ArgumentError` (a `UsageError`) otherwise.
 
     >>> check_name("cartpole-v1-ga-s0-20261214-101500")
     'cartpole-v1-ga-s0-20261214-101500'
     """
-    if not _NAME.fullmatch(name):
-        raise UsageError(f"--name {name!r}: a run name is {NAME_RULE}")
+    if not (isinstance(name, str) and _NAME.fullmatch(name)):
+        raise ArgumentError("name", name, f"a run name is {NAME_RULE}")
     return name
 
 

@@ -4,7 +4,7 @@ import gymnasium as gym
 import numpy as np
 
 from evolve.envs import EnvInfo, registry_id
-from evolve.errors import UsageError
+from evolve.errors import ArgumentError
 
 CARTPOLE_ENTRY = "gymnasium.envs.classic_control.cartpole:CartPoleEnv"
 
@@ -31,7 +31,7 @@ BASELINES = {"basic": BasicCartPole}
 def baseline(name: str, info: EnvInfo) -> BasicCartPole:
     """The named baseline, checked against the env it is asked to play."""
     if name not in BASELINES:
-        raise UsageError(f"--policy {name}: unknown baseline (known: {', '.join(BASELINES)})")
+        raise ArgumentError("policy", name, f"unknown baseline (known: {', '.join(BASELINES)})")
     if gym.spec(registry_id(info.id)).entry_point != CARTPOLE_ENTRY:
-        raise UsageError(f"--policy {name}: the basic policy plays CartPole only, not {info.id}")
+        raise ArgumentError("policy", name, f"the basic policy plays CartPole only, not {info.id}")
     return BASELINES[name]()

@@ -9,7 +9,6 @@ plays. Nothing is unpickled: the champion is read through `evolve.core.store.loa
 """
 
 import io
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,10 +20,11 @@ from matplotlib import font_manager
 from PIL import Image, ImageDraw, ImageFont
 
 from evolve import config, envs
+from evolve.config.fields import argument
 from evolve.core import champion, rundir, seeding
 from evolve.core.results import saved_config
 from evolve.envs import EnvInfo, checks
-from evolve.errors import EnvFault, UsageError
+from evolve.errors import ArgumentError, EnvFault, UsageError
 from evolve.evaluation import Setup
 from evolve.viz import headless
 from evolve.viz.style import write_out
@@ -116,8 +116,7 @@ def record(run_dir: Path, seed: int = 0, on_frame: FrameSink | None = None) -> R
         EnvFault: the env raised an exception.
 
     """
-    if seed < 0:
-        raise UsageError(f"--seed {seed}: must be >= 0")
+    seed = argument("seed", seed, int, low=0)
     headless.prepare(config.load_file(run_dir / rundir.CONFIG_FILE).env.id)  # before the env
     cfg, info = saved_config(run_dir)
     best = champion.load(run_dir, Setup.from_config(cfg, info))
@@ -250,9 +249,9 @@ def replay_gif(run_dir: Path, out: Path, seed: int = 0, fps: float | None = None
 
     """
     if out.suffix.lower() != ".gif":
-        raise UsageError(f"--out {out}: replays are written as .gif files")
-    if fps is not None and not (math.isfinite(fps) and 1 <= fps <= 50):
-        raise UsageError(f"--fps {fps:g}: must be between 1 and 50")
+        raise ArgumentError("out", out, "replays are written as .gif files")
+    if fps is not None:
+        fps = argument("fps", fps, float, low=1, high=50)
     cfg_env = config.load_file(run_dir / rundir.CONFIG_FILE).env.id
     writer = GifWriter(f"{cfg_env} · champion of {run_dir.name} · seed {seed}")
     replay = record(run_dir, seed, writer)

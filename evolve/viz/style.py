@@ -17,7 +17,7 @@ from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
 from evolve.core import store
-from evolve.errors import UsageError
+from evolve.errors import ArgumentError
 
 FORMATS = (".png", ".svg", ".pdf")
 """Output formats `save` writes, by file extension."""
@@ -70,11 +70,11 @@ def new_figure() -> tuple[Figure, Axes]:
 
 
 def check_out(path: str | os.PathLike[str]) -> Path:
-    """The output path, if its extension names a format `save` writes; else a `UsageError`."""
+    """The output path, if its extension names a format `save` writes; else an `ArgumentError`."""
     out = Path(path)
     if out.suffix.lower() not in FORMATS:
         suffix = out.suffix or "(none)"
-        raise UsageError(f"--out {out}: unknown format {suffix!r} (use {', '.join(FORMATS)})")
+        raise ArgumentError("out", out, f"unknown format {suffix!r} (use {', '.join(FORMATS)})")
     return out
 
 
@@ -92,13 +92,13 @@ def write_out(out: Path, data: bytes) -> None:
     """Write an output file (its folder made if needed) atomically: never left half-written.
 
     Raises:
-        UsageError: it cannot be written (no permission, a full disk, a file-size limit).
+        ArgumentError: it cannot be written (no permission, a full disk, a file-size limit).
     """
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         store.write_output(out, data)
     except OSError as exc:
-        raise UsageError(f"--out {out}: cannot write: {exc.strerror or exc}") from exc
+        raise ArgumentError("out", out, f"cannot write: {exc.strerror or exc}") from exc
 
 
 def _metadata(suffix: str) -> dict[str, Any]:

@@ -291,3 +291,13 @@ def test_an_env_returning_unusable_values_is_exit_1_naming_env_and_value(tmp_pat
     line = one_line_error(result, code=1)
     assert line.startswith("evolve: error: environment fake_envs:BadValues-v0 returned"), line
     assert expected in line
+
+
+def test_the_final_line_gives_the_latest_heldout_return_even_from_an_earlier_generation(tmp_path):
+    args = ["--generations", "12", "--pop-size", "6", "--episodes", "1", "--target", "inf"]
+    result = run_cli("run", *args, "--name", "e12", "--backend", "serial", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    rows = (tmp_path / "populations" / "e12" / "history.csv").read_text().splitlines()
+    held = {int(r.split(",")[0]): r.split(",")[-1] for r in rows[1:] if r.split(",")[-1]}
+    assert list(held) == [9]  # run.eval_every = 10: generation 9 only, not the last (11)
+    assert f"last held-out {float(held[9]):.2f} at generation 9 (target inf)" in result.stdout

@@ -2,6 +2,7 @@
 
 import argparse
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -39,7 +40,7 @@ def _report(done: Run, stop: GracefulStop) -> int:
     outcome, cfg = done.outcome, done.config
     if outcome is None:
         raise RuntimeError("a run returned without its outcome")
-    held = "not evaluated" if outcome.eval_return is None else f"{outcome.eval_return:.2f}"
+    held = _last_held_out(done)
     verdict = "solved" if outcome.solved else f"stopped ({outcome.reason})"
     print(
         f"{verdict}: {cfg.env.id} with {cfg.run.algorithm} after {outcome.generations} generations, "
@@ -53,6 +54,16 @@ def _report(done: Run, stop: GracefulStop) -> int:
         sys.stderr.flush()
         os._exit(stop.exit_code)  # now, not after the interpreter's exit, where a signal kills
     return 0
+
+
+def _last_held_out(done: Run) -> str:
+    """The run's latest held-out return and its generation, from its history (any generation)."""
+    returns = done.history["eval_return"]
+    measured = [i for i, value in enumerate(returns) if not math.isnan(value)]
+    if not measured:
+        return "not evaluated"
+    last = measured[-1]
+    return f"{returns[last]:.2f} at generation {int(done.history['generation'][last])}"
 
 
 def trust_env_module(args: argparse.Namespace) -> None:

@@ -109,3 +109,12 @@ def test_numpy_integers_and_bools_stand_for_pythons(saved):
     for key, value in (("run.seed", np.True_), ("ga.pop_size", np.float64(4.0))):
         with pytest.raises(evolve.UsageError, match="must be an integer"):
             evolve.make_config(None, {key: value})
+
+
+def test_env_keyword_arguments_take_numpy_scalars_and_refuse_what_toml_cannot_write(tmp_path):
+    overrides = {**TINY, "env.id": "Pendulum-v1", "env.kwargs.g": np.float32(9.5)}
+    run = evolve.run(evolve.make_config(None, overrides), name="kw", directory=tmp_path)
+    assert evolve.load_run(run.path).config.env.kwargs == {"g": 9.5}  # its config.toml reads back
+    for table, problem in (({"a b": 1}, "keys must be names"), ({"g": None}, "values must be")):
+        with pytest.raises(evolve.UsageError, match=problem):
+            evolve.make_config(None, {"env.id": "Pendulum-v1", "env.kwargs": table})

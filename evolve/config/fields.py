@@ -10,6 +10,7 @@ bools stand for Python's, as a value computed in a notebook often is one.
 
 import math
 import numbers
+import re
 import sys
 import types
 import typing
@@ -17,6 +18,8 @@ from dataclasses import field
 from typing import Any
 
 from evolve.errors import ArgumentError
+
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 
 
 def setting(
@@ -113,6 +116,23 @@ def _integer(value: Any) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
+def _plain(value: Any) -> Any:
+    """A table value as TOML can write it back (numpy scalars as Python's).
+
+    None if it is not a number, a string, a boolean or a list of them.
+    """
+    if isinstance(value, (bool, str)) or _numpy_bool(value):
+        return value if isinstance(value, str) else bool(value)
+    if _integer(value):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        return float(value)
+    if isinstance(value, (list, tuple)):
+        items = [_plain(item) for item in value]
+        return None if any(item is None for item in items) else items
+    return None
+
+
 def check_number(value: float, meta: dict[str, Any]) -> str | None:
     """What is wrong with a number under a field's rules, or None."""
     if isinstance(value, float) and math.isnan(value):
@@ -170,8 +190,10 @@ def coerce(value: Any, kind: Any, meta: dict[str, Any]) -> tuple[Any, str | None
     if typing.get_origin(kind) is dict:
         if not isinstance(value, dict):
             return value, "must be a table"
-        for item in value.values():
-            if isinstance(item, dict):
-                return value, "values must be numbers, strings, booleans or lists"
-        return dict(value), None
+        table = {key: _plain(item) for key, item in value.items()}
+        if not all(isinstance(key, str) and _BARE_KEY.fullmatch(key) for key in table):
+            return value, "keys must be names (letters, digits, '_' and '-')"
+        if any(item is None for item in table.values()):
+            return value, "values must be numbers, strings, booleans or lists"
+        return table, None
     raise TypeError(f"unsupported field type {kind}")

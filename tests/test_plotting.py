@@ -1,12 +1,14 @@
 """Fitness figures: the plotted data is the history, every x axis, formats, aggregation, bad input."""
 
 import math
+import os
 import signal
 import subprocess
+import warnings
 
 import numpy as np
 import pytest
-from helpers import LONG_RUN, run_cli, start_cli, wait_for_rows
+from helpers import LONG_RUN, file_size_limit, run_cli, start_cli, wait_for_rows
 from matplotlib.colors import to_rgba
 
 from evolve.core.history import COLUMNS
@@ -137,7 +139,7 @@ def test_png_is_sized_for_a_slide(tmp_path):
 
 
 def test_unknown_format_is_refused(tmp_path):
-    with pytest.raises(UsageError, match=r"--out .*fig.jpg: unknown format '.jpg'"):
+    with pytest.raises(UsageError, match=r"^out='.*fig.jpg': unknown format '.jpg'"):
         style.check_out(tmp_path / "fig.jpg")
 
 
@@ -240,6 +242,19 @@ def test_all_failed_generation_leaves_a_gap(tmp_path):
     rows[2].update(best=math.nan, mean=math.nan, median=math.nan, std=math.nan)
     fig = plotting.figure([write_run(tmp_path, "a", rows)])
     assert np.isnan(by_gid(fig, "a:best").get_ydata()[2])
+
+
+def test_aggregate_of_a_generation_every_run_failed_is_a_gap_without_warnings(tmp_path):
+    dirs = []
+    for seed in range(2):
+        rows = history_rows(4, seed=seed)
+        rows[2].update(best=math.nan, mean=math.nan, median=math.nan, std=math.nan, failed=10)
+        dirs.append(write_run(tmp_path, f"s{seed}", rows, seed=seed))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's "Mean of empty slice" among them
+        fig = plotting.figure(dirs, aggregate=True)
+    best = by_gid(fig, "group0:best").get_ydata()
+    assert np.isnan(best[2]) and not np.isnan(best[[0, 1, 3]]).any()
 
 
 def one_line_error(result):
@@ -345,3 +360,32 @@ def test_target_and_reward_threshold_lines(tmp_path, target, lines):
         if line.get_gid() in ("target", "threshold")
     }
     assert drawn == lines
+
+
+def test_a_figure_that_cannot_be_written_whole_leaves_the_previous_one_intact(tmp_path):
+    write_run(tmp_path / "populations", "a", history_rows(6))
+    assert run_cli("plot", "a", "--out", "fig.png", cwd=tmp_path).returncode == 0
+    before = (tmp_path / "fig.png").read_bytes()
+    assert len(before) > 20_000
+    result = run_cli(
+        "plot",
+        "a",
+        "--x",
+        "seconds",
+        "--out",
+        "fig.png",
+        cwd=tmp_path,
+        preexec_fn=file_size_limit(20_000),
+    )
+    assert one_line_error(result) == "evolve: error: --out fig.png: cannot write: File too large"
+    assert (tmp_path / "fig.png").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig.png", "populations"]  # no temp file
+
+
+def test_figures_get_the_mode_open_would_give_them(tmp_path):
+    out = style.save(
+        plotting.figure([write_run(tmp_path, "a", history_rows(3))]), tmp_path / "f.svg"
+    )
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert out.stat().st_mode & 0o777 == 0o666 & ~umask

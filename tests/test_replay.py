@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import run_cli
+from helpers import file_size_limit, run_cli
 from PIL import Image
 
 from evolve.errors import UsageError
@@ -93,9 +93,11 @@ def test_bad_replays_are_one_line_and_exit_2(runs):
 @pytest.mark.parametrize(
     "run, kwargs, expected",
     [
-        ("cart", {"out": "cart.png"}, "--out cart.png: replays are written as .gif"),
-        ("cart", {"seed": -1}, "--seed -1: must be >= 0"),
-        ("cart", {"fps": 0.0}, "--fps 0: must be between 1 and 50"),
+        ("cart", {"out": "cart.png"}, "out='cart.png': replays are written as .gif"),
+        ("cart", {"seed": -1}, "seed=-1: must be >= 0"),
+        ("cart", {"fps": 0.0}, "fps=0.0: must be >= 1"),
+        ("cart", {"fps": 51}, "fps=51: must be <= 50"),
+        ("cart", {"seed": 1.0}, "seed=1.0: must be an integer"),
         ("fake", {}, "fake_envs:Counter-v0 does not render rgb_array frames"),
     ],
 )
@@ -106,3 +108,16 @@ def test_bad_replay_arguments(runs, tmp_path, run, kwargs, expected):
         replay.replay_gif(runs / "populations" / run, **kwargs)
     assert expected in str(error.value).replace(str(tmp_path) + "/", "")
     assert not list(tmp_path.iterdir())
+
+
+def test_a_gif_that_cannot_be_written_whole_leaves_the_previous_one_intact(runs, tmp_path):
+    out = tmp_path / "cart.gif"
+    assert run_cli("replay", "cart", "--out", out, cwd=runs).returncode == 0
+    before = out.read_bytes()
+    assert len(before) > 20_000
+    limit = file_size_limit(20_000)
+    result = run_cli("replay", "cart", "--seed", "1", "--out", out, cwd=runs, preexec_fn=limit)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip() == f"evolve: error: --out {out}: cannot write: File too large"
+    assert out.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["cart.gif"]  # no temp file left

@@ -1,15 +1,14 @@
 """The champion in motion: one greedy episode rendered headless to an animated GIF.
 
-The env is made with `render_mode="rgb_array"` (gymnasium's classic-control envs draw with pygame,
-run here with SDL's dummy video and audio drivers, so no display is needed). Each frame gets a
-header strip with the env, the episode seed, the step and the return so far; the last frame says
-how the episode ended and is held a little longer. The episode seed comes from
+The env is made with `render_mode="rgb_array"`, headless (`evolve.viz.headless`: SDL's dummy
+drivers for pygame, and for MuJoCo an OpenGL backend that works without a display). Each frame
+gets a header strip with the env, the episode seed, the step and the return so far; the last
+frame says how the episode ended and is held a little longer. The episode seed comes from
 `evolve.core.seeding.evaluate_episode_seeds(seed, 1)`, the first episode `evolve evaluate --seed SEED`
 plays. Nothing is unpickled: the champion is read through `evolve.core.store.load_champion`.
 """
 
-import math
-import os
+import io
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,11 +20,14 @@ from matplotlib import font_manager
 from PIL import Image, ImageDraw, ImageFont
 
 from evolve import config, envs
+from evolve.config.fields import argument
 from evolve.core import champion, rundir, seeding
 from evolve.core.results import saved_config
 from evolve.envs import EnvInfo, checks
-from evolve.errors import EnvFault, UsageError
+from evolve.errors import ArgumentError, EnvFault, UsageError
 from evolve.evaluation import Setup
+from evolve.viz import headless
+from evolve.viz.style import write_out
 
 HEADER = 60  # pixels of the two-line text strip above each frame
 HOLD_SECONDS = 1.5  # how long the last frame stays before the GIF loops
@@ -72,13 +74,6 @@ class Replay:
         return "terminated" if self.terminated else "step limit reached"
 
 
-def _headless() -> None:
-    """SDL's dummy drivers and no pygame banner; set before pygame is first imported."""
-    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
-    os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
-    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-
-
 def _frame(env: gym.Env[Any, Any], env_id: str) -> np.ndarray:
     try:
         frame = env.render()
@@ -121,12 +116,11 @@ def record(run_dir: Path, seed: int = 0, on_frame: FrameSink | None = None) -> R
         EnvFault: the env raised an exception.
 
     """
-    if seed < 0:
-        raise UsageError(f"--seed {seed}: must be >= 0")
+    seed = argument("seed", seed, int, low=0)
+    headless.prepare(config.load_file(run_dir / rundir.CONFIG_FILE).env.id)  # before the env
     cfg, info = saved_config(run_dir)
     best = champion.load(run_dir, Setup.from_config(cfg, info))
     episode_seed = seeding.evaluate_episode_seeds(seed, 1)[0]
-    _headless()
     _check_renders(info, cfg.env.max_episode_steps)
     try:
         env = gym.make(
@@ -228,19 +222,17 @@ class GifWriter:
         frame_ms = max(20, 10 * round(100 / fps))  # GIF delays count hundredths of a second
         durations = [frame_ms] * len(self.images)
         durations[-1] = max(frame_ms, int(HOLD_SECONDS * 1000))
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self.images[0].save(
-                path,
-                format="GIF",
-                save_all=True,
-                append_images=self.images[1:],
-                duration=durations,
-                loop=0,
-                disposal=1,
-            )
-        except OSError as exc:
-            raise UsageError(f"--out {path}: cannot write: {exc.strerror or exc}") from exc
+        buffer = io.BytesIO()
+        self.images[0].save(
+            buffer,
+            format="GIF",
+            save_all=True,
+            append_images=self.images[1:],
+            duration=durations,
+            loop=0,
+            disposal=1,
+        )
+        write_out(path, buffer.getvalue())
 
 
 def replay_gif(run_dir: Path, out: Path, seed: int = 0, fps: float | None = None) -> Replay:
@@ -257,9 +249,9 @@ def replay_gif(run_dir: Path, out: Path, seed: int = 0, fps: float | None = None
 
     """
     if out.suffix.lower() != ".gif":
-        raise UsageError(f"--out {out}: replays are written as .gif files")
-    if fps is not None and not (math.isfinite(fps) and 1 <= fps <= 50):
-        raise UsageError(f"--fps {fps:g}: must be between 1 and 50")
+        raise ArgumentError("out", out, "replays are written as .gif files")
+    if fps is not None:
+        fps = argument("fps", fps, float, low=1, high=50)
     cfg_env = config.load_file(run_dir / rundir.CONFIG_FILE).env.id
     writer = GifWriter(f"{cfg_env} · champion of {run_dir.name} · seed {seed}")
     replay = record(run_dir, seed, writer)

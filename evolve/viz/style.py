@@ -4,6 +4,7 @@ Figures are built on matplotlib's Agg canvas, never through pyplot, so importing
 selects a backend and nothing opens a window.
 """
 
+import io
 import os
 from pathlib import Path
 from typing import Any
@@ -15,7 +16,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-from evolve.errors import UsageError
+from evolve.core import store
+from evolve.errors import ArgumentError
 
 FORMATS = (".png", ".svg", ".pdf")
 """Output formats `save` writes, by file extension."""
@@ -68,23 +70,35 @@ def new_figure() -> tuple[Figure, Axes]:
 
 
 def check_out(path: str | os.PathLike[str]) -> Path:
-    """The output path, if its extension names a format `save` writes; else a `UsageError`."""
+    """The output path, if its extension names a format `save` writes; else an `ArgumentError`."""
     out = Path(path)
     if out.suffix.lower() not in FORMATS:
         suffix = out.suffix or "(none)"
-        raise UsageError(f"--out {out}: unknown format {suffix!r} (use {', '.join(FORMATS)})")
+        raise ArgumentError("out", out, f"unknown format {suffix!r} (use {', '.join(FORMATS)})")
     return out
 
 
 def save(fig: Figure, path: str | os.PathLike[str]) -> Path:
     """Write the figure; the format follows the extension (`.png`, `.svg`, `.pdf`)."""
     out = check_out(path)
+    suffix = out.suffix.lower()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=suffix[1:], dpi=PNG_DPI, metadata=_metadata(suffix))
+    write_out(out, buffer.getvalue())
+    return out
+
+
+def write_out(out: Path, data: bytes) -> None:
+    """Write an output file (its folder made if needed) atomically: never left half-written.
+
+    Raises:
+        ArgumentError: it cannot be written (no permission, a full disk, a file-size limit).
+    """
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(out, dpi=PNG_DPI, metadata=_metadata(out.suffix.lower()))
+        store.write_output(out, data)
     except OSError as exc:
-        raise UsageError(f"--out {out}: cannot write: {exc.strerror or exc}") from exc
-    return out
+        raise ArgumentError("out", out, f"cannot write: {exc.strerror or exc}") from exc
 
 
 def _metadata(suffix: str) -> dict[str, Any]:

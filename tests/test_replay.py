@@ -2,6 +2,7 @@
 
 import json
 
+import fake_envs  # noqa: F401  (the fake run's env module, named as a user would import it)
 import numpy as np
 import pytest
 from helpers import file_size_limit, run_cli

@@ -83,6 +83,27 @@ def test_a_run_that_never_measured_a_heldout_return_keeps_the_table_and_figure()
     assert "| neat | 0/1 | - | - | - |" in comparison.format_table(rows)
 
 
+def test_the_table_gives_the_worst_seed_beside_each_median():
+    def curve(seed, steps, returns):
+        n = len(steps)
+        return comparison.Curve(
+            comparison.Job("ga", seed, f"s{seed}"),
+            np.array(steps, float),
+            np.arange(1.0, n + 1),
+            np.array(returns, float),
+            475.0,
+        )
+
+    solved = [curve(0, [100, 200], [10, 480]), curve(1, [100, 400], [20, 500])]
+    rows = comparison.table([*solved, curve(2, [100, 300], [30, 600])])
+    assert (rows[0]["env_steps_to_target"], rows[0]["env_steps_worst"]) == (300.0, 400.0)
+    assert rows[0]["final_worst"] == 480.0
+    text = comparison.format_table(rows)
+    assert "| ga | 3/3 | 300 (worst 400) | 2.0 (worst 2.0) | 526.7 ± 52.5 (480.0) |" in text
+    one_missed = comparison.table([*solved, curve(2, [100, 300], [30, 40])])
+    assert "300 (worst not reached)" in comparison.format_table(one_missed)
+
+
 def test_compare_of_runs_that_all_fail_prints_its_table_and_writes_its_figure(tmp_path):
     result = run_cli(
         "compare",

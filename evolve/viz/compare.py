@@ -10,7 +10,8 @@ return each time its training env steps pass another 1/EVALUATIONS of the budget
 algorithm is measured equally often in env steps, whatever its generation size) and as soon as
 the champion's training fitness reaches the target (so a solved run is caught when it is solved).
 The table gives, per algorithm, the env steps and seconds to reach the target (median over the
-seeds that reached it, and how many did) and the final held-out return (mean +- std over seeds).
+seeds that reached it, how many did, and the worst seed's: "not reached" when one did not) and the
+final held-out return (mean +- std over seeds, and the worst seed's).
 """
 
 import math
@@ -185,38 +186,56 @@ def figure(curves: list[Curve], env_id: str, budget: int) -> Figure:
 def table(curves: list[Curve]) -> list[dict[str, Any]]:
     """Per algorithm: steps and seconds to the target, seeds that reached it, final return.
 
-    Steps and seconds are medians over the seeds that reached the target; the final held-out
-    return is the mean and std over seeds of each run's last held-out return.
+    Steps and seconds are medians over the seeds that reached the target, beside the worst
+    seed's (None when a seed did not reach it); the final held-out return is the mean and std
+    over seeds of each run's last held-out return, beside the lowest.
     """
     rows = []
     for algorithm in dict.fromkeys(c.job.algorithm for c in curves):
         group = [c for c in curves if c.job.algorithm == algorithm]
-        hits = [(c.env_steps[i], c.seconds[i]) for c in group if (i := c.reached()) is not None]
+        hits = np.array(
+            [(c.env_steps[i], c.seconds[i]) for c in group if (i := c.reached()) is not None]
+        ).reshape(-1, 2)
+        every = len(hits) == len(group)
         final = np.array([c.returns[-1] for c in group if c.returns.size])
         rows.append(
             {
                 "algorithm": algorithm,
                 "reached": f"{len(hits)}/{len(group)}",
-                "env_steps_to_target": float(np.median([h[0] for h in hits])) if hits else None,
-                "seconds_to_target": float(np.median([h[1] for h in hits])) if hits else None,
+                "env_steps_to_target": float(np.median(hits[:, 0])) if len(hits) else None,
+                "env_steps_worst": float(hits[:, 0].max()) if len(hits) and every else None,
+                "seconds_to_target": float(np.median(hits[:, 1])) if len(hits) else None,
+                "seconds_worst": float(hits[:, 1].max()) if len(hits) and every else None,
                 "final_mean": float(final.mean()) if final.size else None,
                 "final_std": float(final.std()) if final.size else None,
+                "final_worst": float(final.min()) if final.size else None,
             }
         )
     return rows
 
 
+def _with_worst(median: float | None, worst: float | None, fmt: str) -> str:
+    """`median (worst W)`, `median (worst: not reached)`, or `-` when no seed reached it."""
+    if median is None:
+        return "-"
+    return f"{median:{fmt}} (worst {'not reached' if worst is None else format(worst, fmt)})"
+
+
 def format_table(rows: list[dict[str, Any]]) -> str:
     """The table as aligned text (Markdown-compatible)."""
     lines = [
-        "| algorithm | reached target | env steps to target (median) | seconds to target (median) "
-        "| final held-out return |",
+        "| algorithm | reached target | env steps to target: median (worst) "
+        "| seconds to target: median (worst) | final held-out return (worst) |",
         "|---|---|---|---|---|",
     ]
     for r in rows:
-        steps = "-" if r["env_steps_to_target"] is None else f"{r['env_steps_to_target']:,.0f}"
-        secs = "-" if r["seconds_to_target"] is None else f"{r['seconds_to_target']:.1f}"
-        final = "-" if r["final_mean"] is None else f"{r['final_mean']:.1f} ± {r['final_std']:.1f}"
+        steps = _with_worst(r["env_steps_to_target"], r["env_steps_worst"], ",.0f")
+        secs = _with_worst(r["seconds_to_target"], r["seconds_worst"], ".1f")
+        final = (
+            "-"
+            if r["final_mean"] is None
+            else f"{r['final_mean']:.1f} ± {r['final_std']:.1f} ({r['final_worst']:.1f})"
+        )
         lines.append(f"| {r['algorithm']} | {r['reached']} | {steps} | {secs} | {final} |")
     return "\n".join(lines)
 

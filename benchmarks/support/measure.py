@@ -16,6 +16,7 @@ import numpy as np
 
 from evolve import api, config
 from evolve.config import Config
+from evolve.core.machine import record
 from evolve.evaluation import Evaluator, Setup
 from evolve.policies.mlp import MLPLayout
 from evolve.policies.vectors import ParameterVectors
@@ -85,27 +86,18 @@ def best(rates: Sequence[float]) -> float:
 
 
 def machine() -> str:
-    """One line naming the machine, numpy and its BLAS kernel (when threadpoolctl is there)."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    blas = ""
-    try:
-        from threadpoolctl import threadpool_info
+    """One line naming the CPU, whether numpy runs AVX-512 kernels, numpy and its BLAS kernel.
 
-        info = [i for i in threadpool_info() if i.get("user_api") == "blas"]
-        if info:
-            blas = f", {info[0].get('internal_api')} {info[0].get('architecture')}"
-    except ImportError:
-        pass
+    The fields are `evolve.core.machine.record()`'s, the ones a checkpoint records.
+    """
+    made_on = record()
+    features = made_on["numpy_cpu_features"].split()
+    avx512 = "with" if any(f.startswith("AVX512") or f == "X86_V4" for f in features) else "without"
     coretype = os.environ.get("OPENBLAS_CORETYPE")
     forced = f", OPENBLAS_CORETYPE={coretype}" if coretype else ""
     return (
-        f"{cpu}, {os.cpu_count()} cores; Python {platform.python_version()}, "
-        f"numpy {np.__version__}{blas}{forced}"
+        f"{made_on['cpu']}, {os.cpu_count()} cores, numpy kernels {avx512} AVX-512; "
+        f"Python {platform.python_version()}, numpy {np.__version__}, {made_on['blas']}{forced}"
     )
 
 

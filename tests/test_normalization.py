@@ -8,8 +8,9 @@ from helpers import outcome, setup_for
 import evolve
 from evolve.algorithms import ALGORITHMS
 from evolve.core import store
+from evolve.core.seeding import training_episode_seeds
 from evolve.envs.lockstep import open_lockstep
-from evolve.evaluation import Evaluator, PlayOptions
+from evolve.evaluation import Evaluator, PlayOptions, Setup
 from evolve.evaluation.rollout import play
 from evolve.policies.normalization import ObsFilter, ObsStats
 
@@ -92,15 +93,17 @@ def test_a_normalising_run_is_identical_on_any_workers(tmp_path, workers):
 
 
 def test_a_normalising_run_resumes_exactly_and_its_champion_keeps_its_filter(tmp_path):
-    straight = evolve.run(evolve.make_config(None, NORMALISED), name="straight", directory=tmp_path)
+    seeded = {**NORMALISED, "run.seed": 3}  # its champion is of generation 2: a filter of data
+    straight = evolve.run(evolve.make_config(None, seeded), name="straight", directory=tmp_path)
     half = evolve.run(
-        evolve.make_config(None, {**NORMALISED, "run.generations": 2}),
+        evolve.make_config(None, {**seeded, "run.generations": 2}),
         name="half",
         directory=tmp_path,
     )
     evolve.resume(half, generations=4)
     assert outcome(half.path) == outcome(straight.path)
-    arrays, _ = store.load_champion(straight.path)
+    arrays, meta = store.load_champion(straight.path)
+    assert meta["generation"] == 2
     obs_filter = ObsFilter.from_arrays(arrays, 3)
     assert obs_filter is not None and obs_filter.clip == 3.0 and not np.all(obs_filter.mean == 0)
     # evaluate plays the champion through its filter: the same numbers as playing it by hand
@@ -117,6 +120,41 @@ def test_a_normalising_run_resumes_exactly_and_its_champion_keeps_its_filter(tmp
     policy = straight.champion()
     obs = np.array([0.5, -0.5, 1.0], dtype=np.float32)
     assert np.array_equal(policy(obs), actor.act(obs_filter(obs[None, None]), 0)[0][0, 0])
+
+
+@pytest.mark.parametrize("algorithm", ["ga", "ars"])
+def test_a_normalising_champion_replays_its_training_fitness_with_its_saved_filter(
+    tmp_path, algorithm
+):
+    """The champion file holds the filter it was selected with, not its generation's statistics."""
+    overrides = {
+        **NORMALISED,
+        "env.id": "CartPole-v1",
+        "env.max_episode_steps": 500,
+        "run.algorithm": algorithm,
+        "evaluation.backend": "serial",
+    }
+    overrides.pop("ga.pop_size")
+    seen = {}
+
+    def keep_champion(row):
+        arrays, meta = store.load_champion(tmp_path / "replayed")
+        seen[meta["generation"]] = arrays, meta["fitness"]
+
+    run = evolve.run(
+        evolve.make_config(None, overrides),
+        name="replayed",
+        directory=tmp_path,
+        reporters=[keep_champion],
+    )
+    setup = Setup.from_config(run.config, run.env)
+    lockstep = open_lockstep(setup.info, 500, True)
+    assert len(seen) > 1  # champions of several generations, the filter of each its own
+    for generation, (arrays, fitness) in seen.items():
+        actor = setup.representation.actor(setup.representation.from_champion(arrays))
+        seeds = training_episode_seeds(0, generation, 2)
+        played = play(actor, lockstep, seeds, obs_filter=ObsFilter.from_arrays(arrays, 4))
+        assert float(played.returns[0].mean()) == fitness, generation
 
 
 def test_the_reward_shift_changes_what_the_algorithm_learns_not_the_history(tmp_path):

@@ -223,9 +223,18 @@ class Session:
         return mean
 
     def _update_champion(
-        self, generation: int, batch: Any, offset: int, fitness: np.ndarray
+        self,
+        generation: int,
+        batch: Any,
+        offset: int,
+        fitness: np.ndarray,
+        obs_filter: ObsFilter | None,
     ) -> bool:
-        """Make the best contender (rows `offset` on of the batch) the champion, if it deserves."""
+        """Make the best contender (rows `offset` on of the batch) the champion, if it deserves.
+
+        `obs_filter` is the filter the batch was evaluated with, saved with the champion so that
+        it plays as it was selected (not the statistics its own generation has since added).
+        """
         contenders = fitness[offset:]
         best = int(ranking(contenders)[0])
         p = self.progress
@@ -233,7 +242,6 @@ class Session:
         if np.isnan(contenders[best]) or (contenders[best] < p.champion_fitness and keeps_best):
             return False
         p.champion = self.representation.champion_arrays(batch, offset + best)
-        obs_filter = self.obs_filter()
         if obs_filter is not None:
             p.champion |= obs_filter.to_arrays()
         p.champion_fitness = float(contenders[best])
@@ -248,7 +256,9 @@ class Session:
         )
         return True
 
-    def _evaluate(self, generation: int) -> tuple[Any, int, Evaluation]:
+    def _evaluate(
+        self, generation: int, obs_filter: ObsFilter | None
+    ) -> tuple[Any, int, Evaluation]:
         """Ask, and evaluate the candidates (and the center) on the generation's episodes.
 
         Returns:
@@ -257,7 +267,7 @@ class Session:
             evaluation: their evaluation.
         """
         batch, asked, seeds, options = generation_inputs(
-            self.config, self.algorithm, generation, self.obs_filter()
+            self.config, self.algorithm, generation, obs_filter
         )
         reporters = self.reporters
 
@@ -278,7 +288,8 @@ class Session:
     def _generation(self, generation: int, started: float, seconds_before: float) -> Row:
         """Evaluate one generation, update the algorithm and the champion, return its row."""
         run, p, algo = self.config.run, self.progress, self.algorithm
-        batch, asked, result = self._evaluate(generation)
+        obs_filter = self.obs_filter()  # of the generations before: this one plays with it
+        batch, asked, result = self._evaluate(generation, obs_filter)
         training = result if asked == len(batch) else result.rows(0, asked)
         shift = self.config.evaluation.reward_shift
         learned = training.fitness - shift * training.lengths.mean(axis=1) if shift else None
@@ -289,7 +300,7 @@ class Session:
         steps_before, p.env_steps = p.env_steps, p.env_steps + result.env_steps
         p.evaluations += len(batch)
         changed = self._update_champion(
-            generation, batch, 0 if asked == len(batch) else asked, result.fitness
+            generation, batch, 0 if asked == len(batch) else asked, result.fitness, obs_filter
         )
         reached = p.champion_fitness >= self.target and not p.champion_evaluated
         periodic = (run.eval_every > 0 and (generation + 1) % run.eval_every == 0) or (

@@ -224,7 +224,7 @@ def evaluate(
         cfg, info = saved_config(run_dir)
         if env is not None and env != cfg.env.id:
             raise UsageError(f"--env {env}: run {run_dir.name} was evolved on {cfg.env.id}")
-        best = champion.load(run_dir, Setup.from_config(cfg, info))
+        best = champion.load(run_dir, Setup.from_config(cfg, info), cfg.policy.normalize_obs)
         actor, obs_filter = best.actor, best.obs_filter
         max_steps = cfg.env.max_episode_steps
         label = f"champion of {run_dir.name}"

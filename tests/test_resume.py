@@ -254,13 +254,13 @@ def test_progress_round_trip_through_a_checkpoint(tmp_path):
         env_steps=10,
         evaluations=5,
         seconds=0.5,
-        champion={"params": np.ones(rep.n_params, dtype=np.float32)},
+        champion={"params": np.ones(rep.n_params, dtype=np.float32), **stats.filter(0).to_arrays()},
         champion_fitness=3.0,
         obs_stats=stats,
     )
     checkpoint.save(tmp_path, progress, a, keep=3, config={}, verdicts=checkpoint.Verdicts())
     b = ga(99)
-    restored = checkpoint.restore_latest(tmp_path, b, config={})
+    restored = checkpoint.restore_latest(tmp_path, b, config={}, filter_dim=2)
     assert (restored.generation, restored.env_steps, restored.champion_fitness) == (1, 10, 3.0)
     assert np.array_equal(restored.champion["params"], progress.champion["params"])
     kept = restored.obs_stats

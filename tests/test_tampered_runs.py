@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from helpers import one_line_error, outcome, run_cli, signed
 
+import evolve
 from evolve.core import checkpoint, rundir, store
 
 RUN = [
@@ -141,6 +142,185 @@ def test_a_malformed_checkpoint_with_a_valid_checksum_is_skipped(tmp_path, strai
     assert resumed.returncode == 0, resumed.stderr
     assert f"skipping checkpoint populations/t/checkpoints/{newest.name}" in resumed.stderr
     assert outcome(run_dir) == straight[0]
+
+
+# -- values no run makes, under a valid checksum, are skipped like any broken file --------------
+
+STATE_RUNS = {  # tiny in-process runs, 4 generations of 8 (checkpoints at 0, 2, 4)
+    "openai-es": {"run.algorithm": "openai-es", "openai-es.pop_size": 6},
+    "pgpe": {"run.algorithm": "pgpe", "pgpe.pop_size": 6},
+    "cma-es": {"run.algorithm": "cma-es", "policy.hidden": [4]},
+    "ga-normalising": {"ga.pop_size": 6, "policy.normalize_obs": True, "policy.obs_clip": 5.0},
+    "ga": {"ga.pop_size": 6},
+}
+
+
+def state_config(kind, generations):
+    return evolve.make_config(
+        None,
+        {
+            **STATE_RUNS[kind],
+            "run.generations": generations,
+            "run.checkpoint_every": 2,
+            "run.target": float("inf"),
+            "env.max_episode_steps": 60,
+            "evaluation.episodes": 2,
+            "evaluation.backend": "serial",
+        },
+    )
+
+
+@pytest.fixture(scope="module")
+def straight_state_runs(tmp_path_factory):
+    """Each kind of `STATE_RUNS`, 8 generations undisturbed: its outcome."""
+    home = tmp_path_factory.mktemp("state")
+    return {
+        kind: outcome(evolve.run(state_config(kind, 8), name=kind, directory=home).path)
+        for kind in STATE_RUNS
+    }
+
+
+def with_array(name, change):
+    return lambda path: rewrite_array(path, name, change)
+
+
+def with_state(*keys, value):
+    def change(header):
+        state = header["algorithm_state"]
+        for key in keys[:-1]:
+            state = state[key]
+        state[keys[-1]] = value
+
+    return lambda path: rewrite_header(path, change)
+
+
+def first_set(value):
+    def change(array):
+        array = array.copy()
+        array.flat[0] = value
+        return array
+
+    return change
+
+
+def without(prefix):
+    def change(path):
+        arrays, header = store.load(path, "checkpoint")
+        header.pop("sha256", None)
+        buffer = io.BytesIO()
+        np.savez(buffer, **{k: v for k, v in arrays.items() if not k.startswith(prefix)})
+        path.write_bytes(signed(header, buffer.getvalue()))
+
+    return change
+
+
+OUT_OF_RANGE = {  # (run kind, damage, what the warning says)
+    "a NaN theta": (
+        "openai-es",
+        with_array("algorithm.theta", first_set(np.nan)),
+        "theta holds nan",
+    ),
+    "an inf theta": ("pgpe", with_array("algorithm.theta", first_set(np.inf)), "theta holds inf"),
+    "a negative Adam v": (
+        "openai-es",
+        with_array("algorithm.adam_v", first_set(-1.0)),
+        "adam_v holds -1.0 at index 0: must be >= 0.0",
+    ),
+    "a NaN learning rate": ("openai-es", with_state("adam", "lr", value=np.nan), "adam.lr = nan"),
+    "a negative PGPE stdev": (
+        "pgpe",
+        with_array("algorithm.stdev", first_set(-0.1)),
+        "stdev holds -0.1 at index 0: must be > 0.0",
+    ),
+    "a zero PGPE stdev": ("pgpe", with_array("algorithm.stdev", np.zeros_like), "stdev holds 0.0"),
+    "a negative ClipUp max_speed": (
+        "pgpe",
+        with_state("clipup", "max_speed", value=-1.0),
+        "clipup.max_speed = -1.0: must be a finite number > 0.0",
+    ),
+    "a NaN sigma": ("cma-es", with_state("sigma", value=np.nan), "sigma = nan"),
+    "an inf sigma": ("cma-es", with_state("sigma", value=np.inf), "sigma = inf"),
+    "a negative sigma": ("cma-es", with_state("sigma", value=-0.1), "sigma = -0.1"),
+    "a NaN C": (
+        "cma-es",
+        with_array("algorithm.C", first_set(np.nan)),
+        "C holds nan at index (0, 0)",
+    ),
+    "a C not positive-definite": (
+        "cma-es",
+        with_array("algorithm.C", np.negative),
+        "C is not positive-definite",
+    ),
+    "a negative D": ("cma-es", with_array("algorithm.D", first_set(-1.0)), "D holds -1.0"),
+    "updates -5": (
+        "cma-es",
+        with_state("updates", value=-5),
+        "updates = -5: must be an integer >= 0",
+    ),
+    "a negative observation count": (
+        "ga-normalising",
+        with_array("obs_stats.count", lambda a: a * 0 - 3),
+        "obs_stats: count = -3",
+    ),
+    "a negative observation m2": (
+        "ga-normalising",
+        with_array("obs_stats.m2", first_set(-1.0)),
+        "obs_stats: m2 holds -1.0",
+    ),
+    "a NaN observation mean": (
+        "ga-normalising",
+        with_array("obs_stats.mean", first_set(np.nan)),
+        "obs_stats: mean holds nan",
+    ),
+    "observation statistics of the wrong shape": (
+        "ga-normalising",
+        with_array("obs_stats.mean", lambda a: a[:2]),
+        "obs_stats: mean has shape (2,), where (4,) is expected",
+    ),
+    "a normalising run's checkpoint without statistics": (
+        "ga-normalising",
+        without("obs_stats."),
+        "obs_stats: none saved, but the run normalises observations",
+    ),
+    "a NaN champion": (
+        "ga",
+        with_array("champion.params", first_set(np.nan)),
+        "champion: params holds nan: must be finite",
+    ),
+    "a champion of another layout": (
+        "ga",
+        with_array("champion.params", lambda a: a[:3]),
+        "champion: not a parameter vector of 97 float32 values",
+    ),
+    "a normalising run's champion without its filter": (
+        "ga-normalising",
+        without("champion.obs_"),
+        "champion: no observation filter",
+    ),
+}
+
+
+@pytest.mark.parametrize("damage", sorted(OUT_OF_RANGE))
+def test_state_no_run_makes_is_named_and_skipped(tmp_path, straight_state_runs, caplog, damage):
+    kind, change, says = OUT_OF_RANGE[damage]
+    run = evolve.run(state_config(kind, 4), name=kind, directory=tmp_path)
+    newest = checkpoint.path_for(run.path, 4)
+    change(newest)
+    evolve.resume(run, generations=8)
+    skipped = [r.getMessage() for r in caplog.records if "skipping checkpoint" in r.getMessage()]
+    assert len(skipped) == 1 and skipped[0].startswith(f"skipping checkpoint {newest}: "), skipped
+    assert says in skipped[0]
+    assert outcome(run.path) == straight_state_runs[kind]
+
+
+def test_a_resume_never_copies_a_broken_champion_over_the_good_one(tmp_path, caplog):
+    run = evolve.run(state_config("ga", 4), name="done", directory=tmp_path)
+    before = outcome(run.path)
+    rewrite_array(checkpoint.path_for(run.path, 4), "champion.params", first_set(np.inf))
+    evolve.resume(run)  # nothing left to run: it falls back to generation 2 and runs 2 and 3
+    assert "champion: params holds inf: must be finite" in caplog.text
+    assert outcome(run.path) == before
+    assert np.isfinite(evolve.evaluate(run, episodes=2)["mean"])
 
 
 # -- resume refuses an edited config.toml (item 5) ----------------------------------------------

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from evolve import invariants
 from evolve.algorithms.base import Algorithm, S
 
 if TYPE_CHECKING:
@@ -111,16 +112,10 @@ class AntitheticSearch(Algorithm[S]):
         return arrays, meta
 
     def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-        """Return to a saved `state()`."""
+        """Return to a saved `state()`: theta and the pending directions must be finite."""
         super().restore(arrays, meta)
-        theta = np.array(arrays["theta"], dtype=np.float64)
-        if theta.shape != (self.n_params,):
-            raise ValueError(f"expected theta shaped ({self.n_params},), got {theta.shape}")
+        self.theta = invariants.real_array("theta", arrays["theta"], (self.n_params,))
         eps = arrays.get("eps")
-        if eps is not None and eps.shape != (self.pairs, self.n_params):
-            raise ValueError(
-                f"expected eps shaped ({self.pairs}, {self.n_params}), got {eps.shape}"
-            )
-        self.theta = theta
-        self._eps = None if eps is None else np.array(eps, dtype=np.float64)
+        shape = (self.pairs, self.n_params)
+        self._eps = None if eps is None else invariants.real_array("eps", eps, shape)
         self._candidates = None

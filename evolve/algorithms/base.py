@@ -130,7 +130,13 @@ class Algorithm(ABC, Generic[S]):
         return {}, {"rng": self.rng.bit_generator.state}
 
     def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-        """Return to a saved `state()`."""
+        """Return to a saved `state()`.
+
+        A checkpoint's checksum says only that the file is as written: `restore` is where an
+        algorithm states what its state must be, reading each value through `evolve.invariants`
+        (finite, positive, an integer...), so that a value no run makes raises `BadState` naming
+        it, and the resume falls back to an older checkpoint instead of running on it.
+        """
         self.rng.bit_generator.state = meta["rng"]
 
 

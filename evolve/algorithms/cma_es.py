@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from evolve import invariants
 from evolve.algorithms.base import Algorithm
 from evolve.algorithms.shaping import ranking
 from evolve.config.fields import setting
@@ -156,9 +157,25 @@ class _FullCovariance:
         return {"C": self.C, "B": self.B, "D": self.D}, {"age": self.age}
 
     def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-        """Return to a saved `state()`."""
-        self.C, self.B, self.D = (np.array(arrays[k], dtype=np.float64) for k in ("C", "B", "D"))
-        self.age = int(meta["age"])
+        """Return to a saved `state()`.
+
+        `invariants.BadState` unless C is symmetric positive-definite, B orthonormal, D > 0
+        (all finite) and the age below `every`.
+        """
+        n = len(self.D)
+        C = invariants.real_array("C", arrays["C"], (n, n))
+        B = invariants.real_array("B", arrays["B"], (n, n))
+        self.D = invariants.real_array("D", arrays["D"], (n,), above=0.0)
+        self.age = invariants.integer("age", meta["age"], below=self.every)
+        if np.abs(C - C.T).max() > 1e-8 * np.abs(C).max():
+            raise invariants.BadState("C is not symmetric")
+        try:
+            np.linalg.cholesky(C)
+        except np.linalg.LinAlgError:
+            raise invariants.BadState("C is not positive-definite") from None
+        if np.abs(B.T @ B - np.eye(n)).max() > 1e-6:
+            raise invariants.BadState("B is not orthonormal (the eigenvectors of C)")
+        self.C, self.B = C, B
 
 
 class _DiagonalCovariance:
@@ -186,8 +203,8 @@ class _DiagonalCovariance:
         return {"C": self.C}, {}
 
     def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-        """Return to a saved `state()`."""
-        self.C = np.array(arrays["C"], dtype=np.float64)
+        """Return to a saved `state()`: the variances must be finite and > 0."""
+        self.C = invariants.real_array("C", arrays["C"], self.C.shape, above=0.0)
         self.D = np.sqrt(self.C)
 
 
@@ -291,12 +308,18 @@ class CMAES(Algorithm[CMAESSettings]):
         return arrays, {**meta, **cov_meta, "sigma": self.sigma, "updates": self.updates}
 
     def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-        """Return to a saved `state()`; the next asks and tells repeat the original's exactly."""
+        """Return to a saved `state()`; the next asks and tells repeat the original's exactly.
+
+        `invariants.BadState` unless the mean, paths and steps are finite, sigma > 0, the count
+        of updates an integer >= 0, and the covariance keeps its own invariants.
+        """
         super().restore(arrays, meta)
         self.cov.restore(arrays, meta)
-        self.mean, self.ps, self.pc, self.steps = (
-            np.array(arrays[k], dtype=np.float64) for k in ("mean", "ps", "pc", "steps")
+        n = len(self.mean)
+        self.mean, self.ps, self.pc = (
+            invariants.real_array(k, arrays[k], (n,)) for k in ("mean", "ps", "pc")
         )
-        self.sigma = float(meta["sigma"])
-        self.updates = int(meta["updates"])
+        self.steps = invariants.real_array("steps", arrays["steps"], (self.params.lam, n))
+        self.sigma = invariants.number("sigma", meta["sigma"], above=0.0)
+        self.updates = invariants.integer("updates", meta["updates"])
         self._place()

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from evolve import invariants
 from evolve.algorithms.base import Algorithm
 from evolve.algorithms.shaping import ranking
 from evolve.config.fields import setting
@@ -69,9 +70,11 @@ class GeneticAlgorithm(Algorithm[GASettings]):
         return {**arrays, "population": self.population}, meta
 
     def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-        """Return to a saved population and RNG state."""
+        """Return to a saved population (of finite parameters) and RNG state."""
         super().restore(arrays, meta)
-        self.population = arrays["population"].astype(np.float32)
+        shape = self.population.shape
+        population = invariants.real_array("population", arrays["population"], shape)
+        self.population = population.astype(np.float32)
 
     def ask(self) -> np.ndarray:
         """The current population."""

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from evolve import invariants
+
 
 def _ascent_inputs(
     params: np.ndarray, gradient: np.ndarray, shape: tuple[int, ...]
@@ -85,19 +87,19 @@ class Adam:
         return arrays, meta
 
     def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-        """Set this optimizer to a state returned by `state` (hyperparameters included)."""
-        m = np.array(arrays["m"], dtype=np.float64)
-        v = np.array(arrays["v"], dtype=np.float64)
-        if m.shape != self.m.shape or v.shape != self.m.shape:
-            raise ValueError(f"expected m and v shaped {self.m.shape}, got {m.shape}, {v.shape}")
-        t = meta["t"]
-        if not isinstance(t, int) or isinstance(t, bool) or t < 0:
-            raise ValueError(f"Adam step count must be a non-negative integer, got {t!r}")
-        self.m, self.v, self.t = m, v, t
-        self.lr = float(meta["lr"])
-        self.beta1 = float(meta["beta1"])
-        self.beta2 = float(meta["beta2"])
-        self.eps = float(meta["eps"])
+        """Set this optimizer to a state returned by `state` (hyperparameters included).
+
+        `invariants.BadState` (named as algorithms store it, `adam_v`, `adam.lr`) unless m is
+        finite, v finite and >= 0, t an integer >= 0, lr and eps > 0 and the betas in [0, 1).
+        """
+        shape = self.m.shape
+        self.m = invariants.real_array("adam_m", arrays["m"], shape)
+        self.v = invariants.real_array("adam_v", arrays["v"], shape, low=0.0)
+        self.t = invariants.integer("adam.t", meta["t"])
+        self.lr = invariants.number("adam.lr", meta["lr"], above=0.0)
+        self.beta1 = invariants.number("adam.beta1", meta["beta1"], low=0.0, below=1.0)
+        self.beta2 = invariants.number("adam.beta2", meta["beta2"], low=0.0, below=1.0)
+        self.eps = invariants.number("adam.eps", meta["eps"], above=0.0)
 
 
 class ClipUp:
@@ -160,13 +162,14 @@ class ClipUp:
         return {"velocity": self.velocity.copy()}, meta
 
     def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-        """Set this optimizer to a state returned by `state` (hyperparameters included)."""
-        velocity = np.array(arrays["velocity"], dtype=np.float64)
-        if velocity.shape != self.velocity.shape:
-            raise ValueError(
-                f"expected velocity shaped {self.velocity.shape}, got {velocity.shape}"
-            )
-        self.velocity = velocity
-        self.step_size = float(meta["step_size"])
-        self.max_speed = float(meta["max_speed"])
-        self.momentum = float(meta["momentum"])
+        """Set this optimizer to a state returned by `state` (hyperparameters included).
+
+        `invariants.BadState` (named as algorithms store it, `clipup_velocity`,
+        `clipup.max_speed`) unless the velocity is finite, the step size and the largest speed
+        > 0, and the momentum in [0, 1].
+        """
+        shape = self.velocity.shape
+        self.velocity = invariants.real_array("clipup_velocity", arrays["velocity"], shape)
+        self.step_size = invariants.number("clipup.step_size", meta["step_size"], above=0.0)
+        self.max_speed = invariants.number("clipup.max_speed", meta["max_speed"], above=0.0)
+        self.momentum = invariants.number("clipup.momentum", meta["momentum"], low=0.0, high=1.0)

@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from evolve import invariants
 from evolve.algorithms.antithetic import AntitheticSearch, prefixed, unprefixed
 from evolve.algorithms.optimizers import ClipUp
 from evolve.algorithms.shaping import centered_ranks
@@ -151,10 +152,7 @@ class PGPE(AntitheticSearch[PGPESettings]):
         return {**arrays, "stdev": self.stdev.copy(), **prefixed("clipup", clipup_arrays)}, meta
 
     def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-        """Return to a saved `state()`."""
+        """Return to a saved `state()`: the stds must be finite and > 0."""
         super().restore(arrays, meta)
-        stdev = np.array(arrays["stdev"], dtype=np.float64)
-        if stdev.shape != (self.n_params,):
-            raise ValueError(f"expected stdev shaped ({self.n_params},), got {stdev.shape}")
-        self.stdev = stdev
+        self.stdev = invariants.real_array("stdev", arrays["stdev"], (self.n_params,), above=0.0)
         self.clipup.restore(unprefixed("clipup", arrays), meta["clipup"])

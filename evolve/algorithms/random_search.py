@@ -5,6 +5,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from evolve import invariants
 from evolve.algorithms.base import Algorithm
 from evolve.config.fields import setting
 
@@ -52,6 +53,8 @@ class RandomSearch(Algorithm[RandomSettings]):
         return {**arrays, "population": self.population}, meta
 
     def restore(self, arrays: dict[str, np.ndarray], meta: dict) -> None:
-        """Return to a saved population and RNG state."""
+        """Return to a saved population (of finite parameters) and RNG state."""
         super().restore(arrays, meta)
-        self.population = arrays["population"].astype(np.float32)
+        shape = self.population.shape
+        population = invariants.real_array("population", arrays["population"], shape)
+        self.population = population.astype(np.float32)

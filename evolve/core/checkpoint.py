@@ -12,7 +12,11 @@ files beyond it are dropped on resume and computed again, identically), and the 
 depend on (`pinned`: a resume from it refuses an edited `config.toml`).
 
 A checkpoint is intact when its file verifies (`store.load`), its fields have the types and ranges
-of `_FIELDS`, its generation is its name's and its algorithm the run's. Only intact checkpoints
+of `_FIELDS`, its generation is its name's and its algorithm the run's. A resume also reads its
+values back through the invariants they keep (`evolve.invariants`): the algorithm's state (each
+algorithm's `restore` states its own), the observation statistics (present exactly when the run
+normalises) and the champion (the run's layout, finite, with a filter exactly when the run
+normalises); one that breaks them is named in a warning and skipped. Only intact checkpoints
 count toward `keep`: a broken file is never deleted, never what pushes an intact one out, and is
 named in one warning (`Verdicts`); files numbered above the one just written are not this run's
 line and are left alone (a resume has already warned about them).
@@ -22,18 +26,21 @@ import logging
 import math
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from evolve import invariants
 from evolve.algorithms.base import Algorithm
 from evolve.config.sections import show
-from evolve.core import pinned, store
+from evolve.core import champion, pinned, store
 from evolve.core.rundir import CHECKPOINTS
 from evolve.errors import UsageError
+from evolve.policies.base import Representation
 from evolve.policies.normalization import ObsStats
 
 log = logging.getLogger("evolve.core.checkpoint")
@@ -256,13 +263,65 @@ def _check_layout(
         )
 
 
+@contextmanager
+def _part(path: Path, part: str) -> Iterator[None]:
+    """A part of a checkpoint that breaks its invariants or lacks a value: `CorruptFile`.
+
+    The message names the file, the part and the fault.
+    """
+    try:
+        yield
+    except ValueError as exc:  # invariants.BadState included: it names the value
+        raise store.CorruptFile(f"{path}: {part}: {exc}") from exc
+    except KeyError as exc:
+        raise store.CorruptFile(f"{path}: {part}: incomplete (no {exc})") from exc
+    except (TypeError, ArithmeticError, IndexError, AttributeError) as exc:
+        raise store.CorruptFile(f"{path}: {part}: malformed ({type(exc).__name__}: {exc})") from exc
+
+
+def _obs_stats(arrays: dict[str, np.ndarray], filter_dim: int | None) -> ObsStats | None:
+    """The saved statistics, which a normalising run's checkpoint has, and only its."""
+    if filter_dim is None:
+        if arrays:
+            raise invariants.BadState("saved, but the run does not normalise observations")
+        return None
+    if not arrays:
+        raise invariants.BadState("none saved, but the run normalises observations")
+    return ObsStats.from_arrays(arrays, filter_dim)
+
+
+def _champion(
+    arrays: dict[str, np.ndarray],
+    fitness: float | None,
+    representation: Representation[Any],
+    filter_dim: int | None,
+) -> dict[str, np.ndarray] | None:
+    """The saved champion, checked as `champion.playable` checks a champion file's arrays.
+
+    A checkpoint has one exactly when it records a champion fitness.
+    """
+    if fitness is None:
+        if arrays:
+            raise invariants.BadState("arrays saved, but champion_fitness is null")
+        return None
+    if not arrays:
+        raise invariants.BadState(f"champion_fitness is {fitness}, but no arrays are saved")
+    champion.playable(arrays, representation, filter_dim)
+    return arrays
+
+
 def _read(
-    path: Path, algorithm: Algorithm, config: dict[str, Any], fresh: dict[str, np.ndarray]
+    path: Path,
+    algorithm: Algorithm,
+    config: dict[str, Any],
+    fresh: dict[str, np.ndarray],
+    filter_dim: int | None,
 ) -> Progress:
     """Restore `algorithm` from a checkpoint and return its progress.
 
-    `fresh` is the algorithm's state before any restore, the layout the arrays must fit. Raises
-    `store.CorruptFile` for a broken checkpoint, `UsageError` if `config` is not its record.
+    `fresh` is the algorithm's state before any restore, the layout the arrays must fit;
+    `filter_dim` as in `restore_latest`. Raises `store.CorruptFile` for a broken checkpoint,
+    `UsageError` if `config` is not its record.
     """
     arrays, meta = _verified(path)
     if "config" in meta:  # first: an edited run.algorithm is named as the edit it is
@@ -273,22 +332,22 @@ def _read(
         )
     state = _prefixed(arrays, "algorithm.")
     _check_layout(path, state, fresh, algorithm.fixed_state_shapes)
-    try:
-        algorithm.restore(state, meta["algorithm_state"])
-        stats = _prefixed(arrays, "obs_stats.")
-        obs_stats = ObsStats.from_arrays(stats) if stats else None
-    except (KeyError, TypeError, ValueError, ArithmeticError, IndexError, AttributeError) as exc:
-        raise store.CorruptFile(
-            f"{path}: incomplete checkpoint ({type(exc).__name__}: {exc})"
-        ) from exc
     fitness = meta["champion_fitness"]
+    with _part(path, "algorithm state"):
+        algorithm.restore(state, meta["algorithm_state"])
+    with _part(path, "obs_stats"):
+        obs_stats = _obs_stats(_prefixed(arrays, "obs_stats."), filter_dim)
+    with _part(path, "champion"):
+        best = _champion(
+            _prefixed(arrays, "champion."), fitness, algorithm.representation, filter_dim
+        )
     return Progress(
         generation=meta["generation"],
         env_steps=meta["env_steps"],
         evaluations=meta["evaluations"],
         seconds=float(meta["seconds"]),
         eval_seconds=float(meta.get("eval_seconds", 0.0)),
-        champion=_prefixed(arrays, "champion.") or None,
+        champion=best,
         champion_fitness=-math.inf if fitness is None else float(fitness),
         champion_generation=meta["champion_generation"],
         champion_evaluated=meta["champion_evaluated"],
@@ -298,13 +357,20 @@ def _read(
     )
 
 
-def restore_latest(run_dir: Path, algorithm: Algorithm, config: dict[str, Any]) -> Progress | None:
+def restore_latest(
+    run_dir: Path,
+    algorithm: Algorithm,
+    config: dict[str, Any],
+    filter_dim: int | None = None,
+) -> Progress | None:
     """Restore `algorithm` from the newest intact checkpoint and return its progress.
 
     Broken checkpoints are named in a warning and skipped; with none intact, `UsageError`. None
     when the run has no checkpoint at all yet (it stopped before its first was written).
     `config` is what the resumed run's results depend on (`pinned.record`): a checkpoint
-    recording another is a `UsageError` naming the key.
+    recording another is a `UsageError` naming the key. `filter_dim` is the observation length
+    of a normalising run (its statistics and its champion's filter hold that many values); None
+    for a run that does not normalise, whose checkpoints hold neither.
     """
     paths = saved(run_dir)
     if not paths:
@@ -312,7 +378,7 @@ def restore_latest(run_dir: Path, algorithm: Algorithm, config: dict[str, Any]) 
     fresh, _ = algorithm.state()  # before a restore that fails half-way can change it
     for path in paths:
         try:
-            return _read(path, algorithm, config, fresh)
+            return _read(path, algorithm, config, fresh, filter_dim)
         except store.CorruptFile as exc:
             log.warning("skipping checkpoint %s", exc)
     raise UsageError(f"run {run_dir.name}: no intact checkpoint in {run_dir / CHECKPOINTS}")

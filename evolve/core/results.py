@@ -29,8 +29,8 @@ if TYPE_CHECKING:
 class Policy:
     """A saved champion as a function of raw observations (greedy actions, its filter applied)."""
 
-    def __init__(self, setup: Setup, run_dir: Path) -> None:
-        self._champion = champion.load(run_dir, setup)
+    def __init__(self, setup: Setup, run_dir: Path, normalizes: bool) -> None:
+        self._champion = champion.load(run_dir, setup, normalizes)
         self._obs_dim = setup.info.obs_dim
 
     def __call__(self, observation: Any) -> Any:
@@ -72,7 +72,8 @@ class Run:
 
     def champion(self) -> Policy:
         """The best individual so far, as a policy callable on observations."""
-        return Policy(Setup.from_config(self.config, self.env), self.path)
+        setup = Setup.from_config(self.config, self.env)
+        return Policy(setup, self.path, self.config.policy.normalize_obs)
 
 
 def read_history(run_dir: Path) -> dict[str, np.ndarray]:

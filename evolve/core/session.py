@@ -30,6 +30,7 @@ from evolve.algorithms.base import Algorithm
 from evolve.algorithms.shaping import ranking
 from evolve.config import Config
 from evolve.core import checkpoint, history, pinned, rundir, seeding, store
+from evolve.core.champion import playable
 from evolve.core.checkpoint import Progress
 from evolve.core.history import CsvAppender, HistoryWriter, Row, statistics
 from evolve.core.reporters import Reporter
@@ -148,6 +149,8 @@ class Session:
         self.evaluator = evaluator
         self.representation = evaluator.setup.representation
         self.obs_dim = evaluator.setup.info.obs_dim
+        #: the observation length of the statistics and the champion's filter; None: no filter
+        self.filter_dim = self.obs_dim if config.policy.normalize_obs else None
         self.reporters = tuple(reporters)
         self.stop = stop
         cls = ALGORITHMS[config.run.algorithm]
@@ -165,7 +168,9 @@ class Session:
         A run with no checkpoint yet (stopped before its first) starts from generation 0, as
         `run` would have.
         """
-        restored = checkpoint.restore_latest(self.run_dir, self.algorithm, self.pinned)
+        restored = checkpoint.restore_latest(
+            self.run_dir, self.algorithm, self.pinned, self.filter_dim
+        )
         if restored is None:
             log.warning(
                 "run %s has no checkpoint yet: starting from generation 0", self.run_dir.name
@@ -177,10 +182,6 @@ class Session:
             raise UsageError(
                 f"--generations {limit}: run {self.run_dir.name} has already done {done} "
                 "generations (resume continues to a later one)"
-            )
-        if self.config.policy.normalize_obs and self.progress.obs_stats is None:
-            raise RunFailure(
-                f"run {self.run_dir.name}: its checkpoint has no observation statistics"
             )
         if self.progress.finished == GENERATION_LIMIT:
             self.progress.finished = ""  # the limit may have been raised: the loop re-checks it
@@ -205,12 +206,12 @@ class Session:
         run = self.config.run
         seeds = seeding.heldout_episode_seeds(run.seed, generation, run.eval_episodes)
         size = run.eval_block or len(seeds)
-        one = self.representation.from_champion(champion)
+        one, obs_filter = playable(champion, self.representation, self.filter_dim)
         batch = one
         for _ in range(len(seeds) // size - 1):
             batch = self.representation.concat(batch, one)
         label = f"generation {generation} held-out evaluation"
-        options = PlayOptions(obs_filter=ObsFilter.from_arrays(champion, self.obs_dim))
+        options = PlayOptions(obs_filter=obs_filter)
         blocks = np.array(seeds, dtype=np.int64).reshape(-1, size)
         with self._abandonable():
             result = self.evaluator.evaluate(batch, blocks, options, label)

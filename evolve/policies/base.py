@@ -60,5 +60,9 @@ class Representation(Protocol[B]):
         ...
 
     def from_champion(self, arrays: Mapping[str, np.ndarray]) -> B:
-        """A batch of one from a champion file's arrays; `ValueError` if they do not fit."""
+        """A batch of one from a champion file's arrays.
+
+        `ValueError` naming the fault unless they are a candidate of this representation's
+        layout, of finite values.
+        """
         ...

@@ -18,8 +18,11 @@ with the identity.
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
+
+from evolve import invariants
 
 MIN_STD = 1e-7
 """Below this std a coordinate is treated as constant and filtered to 0, as ARS's filter does
@@ -33,6 +36,7 @@ class ObsFilter:
     mean: np.ndarray
     std: np.ndarray
     clip: float = 0.0
+    KEYS: ClassVar[tuple[str, ...]] = ("obs_mean", "obs_std", "obs_clip")  # its champion arrays
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """The filtered observations (float32, a new array)."""
@@ -46,21 +50,23 @@ class ObsFilter:
         return {"obs_mean": self.mean, "obs_std": self.std, "obs_clip": np.array(self.clip)}
 
     @classmethod
-    def from_arrays(cls, arrays: Mapping[str, np.ndarray], obs_dim: int) -> "ObsFilter | None":
-        """The filter saved with a champion, None if it has none; `ValueError` if malformed."""
-        if "obs_mean" not in arrays:
-            return None
-        mean, std, clip = arrays["obs_mean"], arrays.get("obs_std"), arrays.get("obs_clip")
-        if std is None:
-            raise ValueError("obs_std is missing")
-        for name, a in (("obs_mean", mean), ("obs_std", std)):
-            if a.dtype != np.float32 or a.shape != (obs_dim,):
-                raise ValueError(f"{name} is not {obs_dim} float32 values")
-        if clip is None or clip.shape != () or not np.isfinite(clip) or clip < 0:
-            raise ValueError("obs_clip is not a number >= 0")
-        if not (np.isfinite(mean).all() and (std > 0).all()):  # an infinite std filters to 0
-            raise ValueError("obs_mean must be finite and obs_std positive")
-        return cls(mean, std, float(clip))
+    def from_arrays(cls, arrays: Mapping[str, np.ndarray], obs_dim: int) -> "ObsFilter":
+        """The filter saved with a champion; `invariants.BadState` naming a missing or bad array.
+
+        The mean must be finite, the std > 0 (an infinite std filters its coordinate to 0), each
+        `obs_dim` float32 values, and the clip a number >= 0.
+        """
+        missing = [key for key in cls.KEYS if key not in arrays]
+        if missing:
+            raise invariants.BadState(f"{missing[0]} is missing")
+        shape = (obs_dim,)
+        for key in ("obs_mean", "obs_std"):
+            if arrays[key].dtype != np.float32:
+                raise invariants.BadState(f"{key} holds {arrays[key].dtype} values, not float32")
+        mean = invariants.real_array("obs_mean", arrays["obs_mean"], shape)
+        std = invariants.real_array("obs_std", arrays["obs_std"], shape, above=0.0, finite=False)
+        clip = invariants.real_array("obs_clip", arrays["obs_clip"], (), low=0.0)
+        return cls(mean.astype(np.float32), std.astype(np.float32), float(clip))
 
 
 @dataclass
@@ -110,6 +116,14 @@ class ObsStats:
         return {"count": np.array(self.count, dtype=np.int64), "mean": self.mean, "m2": self.m2}
 
     @classmethod
-    def from_arrays(cls, arrays: Mapping[str, np.ndarray]) -> "ObsStats":
-        """Statistics saved by `to_arrays`."""
-        return cls(int(arrays["count"]), arrays["mean"].astype(np.float64), arrays["m2"])
+    def from_arrays(cls, arrays: Mapping[str, np.ndarray], obs_dim: int) -> "ObsStats":
+        """Statistics saved by `to_arrays`; `invariants.BadState` naming an array that is not.
+
+        The count must be one integer >= 0, the mean finite and M2 finite and >= 0, each
+        `obs_dim` values.
+        """
+        return cls(
+            invariants.count_array("count", arrays["count"]),
+            invariants.real_array("mean", arrays["mean"], (obs_dim,)),
+            invariants.real_array("m2", arrays["m2"], (obs_dim,), low=0.0),
+        )

@@ -59,8 +59,13 @@ class ParameterVectors:
         return {"params": np.array(batch[index], dtype=np.float32)}
 
     def from_champion(self, arrays: Mapping[str, np.ndarray]) -> np.ndarray:
-        """The champion's `params` as a batch of one; `ValueError` if they do not fit."""
+        """The champion's `params` as a batch of one.
+
+        `ValueError` unless they are `n_params` finite float32 values.
+        """
         params = arrays.get("params")
         if params is None or params.dtype != np.float32 or params.shape != (self.n_params,):
             raise ValueError(f"not a parameter vector of {self.n_params} float32 values")
+        if not np.isfinite(params).all():
+            raise ValueError(f"params holds {params[~np.isfinite(params)][0]}: must be finite")
         return params[None]

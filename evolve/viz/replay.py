@@ -124,7 +124,7 @@ def record(run_dir: Path, seed: int = 0, on_frame: FrameSink | None = None) -> R
     if seed < 0:
         raise UsageError(f"--seed {seed}: must be >= 0")
     cfg, info = saved_config(run_dir)
-    best = champion.load(run_dir, Setup.from_config(cfg, info))
+    best = champion.load(run_dir, Setup.from_config(cfg, info), cfg.policy.normalize_obs)
     episode_seed = seeding.evaluate_episode_seeds(seed, 1)[0]
     _headless()
     _check_renders(info, cfg.env.max_episode_steps)

@@ -76,6 +76,9 @@ class CompiledGenome:
             value, dtype = getattr(self, name), _DTYPES.get(name, np.int64)
             if not isinstance(value, np.ndarray) or value.ndim != 1 or value.dtype != dtype:
                 raise ValueError(f"compiled genome: {name} must be a 1-d {dtype.__name__} array")
+        for name in _DTYPES:
+            if not np.isfinite(getattr(self, name)).all():
+                raise ValueError(f"compiled genome: {name} must be finite")
         sizes = {len(getattr(self, f)) for f in ("layer", "activation", "aggregation", "bias")}
         if sizes | {len(self.response)} != {n} or len(self.link_ptr) != n + 1:
             raise ValueError("compiled genome: per-node arrays differ in length")

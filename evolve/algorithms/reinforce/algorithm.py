@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from evolve import invariants
 from evolve.algorithms.base import Algorithm
 from evolve.algorithms.optimizers import Adam
 from evolve.algorithms.reinforce import gradient as pg
@@ -123,8 +124,8 @@ class Reinforce(Algorithm[ReinforceSettings]):
         return arrays, {**meta, "adam": adam_meta}
 
     def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-        """Return to a saved state."""
+        """Return to a saved state: finite parameters, and Adam's state (`Adam.restore`)."""
         super().restore(arrays, meta)
-        self.params = arrays["params"].astype(np.float64)
+        self.params = invariants.real_array("params", arrays["params"], self.params.shape)
         adam = {k.removeprefix("adam_"): v for k, v in arrays.items() if k.startswith("adam_")}
         self.adam.restore(adam, meta["adam"])

@@ -85,6 +85,17 @@ def test_broken_checkpoints_never_push_intact_ones_out(tmp_path, straight):
     assert again.returncode == 0, again.stderr
 
 
+def test_a_broken_checkpoint_a_resume_skips_is_named_once(tmp_path, straight_state_runs, caplog):
+    run = evolve.run(state_config("ga", 4), name="ga", directory=tmp_path)
+    planted = run.path / "checkpoints" / "gen-000005.evolve"  # tried first, and pruned past
+    planted.write_bytes(b"junk\n")
+    evolve.resume(run, generations=8)
+    named = [r.getMessage() for r in caplog.records if planted.name in r.getMessage()]
+    assert len(named) == 1 and named[0].startswith("skipping checkpoint"), named
+    assert planted.read_bytes() == b"junk\n"  # left in place
+    assert outcome(run.path) == straight_state_runs["ga"]
+
+
 # -- a malformed newest checkpoint is skipped (item 8) ----------------------------------------
 
 

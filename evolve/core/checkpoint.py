@@ -113,6 +113,13 @@ class Verdicts:
         """Note a checkpoint this session has just written (intact)."""
         self._found[path] = (self._key(path), None)
 
+    def broken(self, path: Path, problem: str) -> None:
+        """Note a checkpoint a resume found broken (and has named in a warning)."""
+        try:
+            self._found[path] = (self._key(path), problem)
+        except OSError:  # gone since it was read
+            self._found.pop(path, None)
+
     def intact(self, path: Path, algorithm: str) -> bool:
         """Whether the checkpoint at `path` is intact and `algorithm`'s (a warning if not)."""
         try:
@@ -362,11 +369,13 @@ def restore_latest(
     algorithm: Algorithm,
     config: dict[str, Any],
     filter_dim: int | None = None,
+    verdicts: Verdicts | None = None,
 ) -> Progress | None:
     """Restore `algorithm` from the newest intact checkpoint and return its progress.
 
-    Broken checkpoints are named in a warning and skipped; with none intact, `UsageError`. None
-    when the run has no checkpoint at all yet (it stopped before its first was written).
+    Broken checkpoints are named in a warning and skipped, and noted in `verdicts` (the session's:
+    its pruning does not name them again); with none intact, `UsageError`. None when the run
+    has no checkpoint at all yet (it stopped before its first was written).
     `config` is what the resumed run's results depend on (`pinned.record`): a checkpoint
     recording another is a `UsageError` naming the key. `filter_dim` is the observation length
     of a normalising run (its statistics and its champion's filter hold that many values); None
@@ -381,4 +390,6 @@ def restore_latest(
             return _read(path, algorithm, config, fresh, filter_dim)
         except store.CorruptFile as exc:
             log.warning("skipping checkpoint %s", exc)
+            if verdicts is not None:
+                verdicts.broken(path, str(exc))
     raise UsageError(f"run {run_dir.name}: no intact checkpoint in {run_dir / CHECKPOINTS}")

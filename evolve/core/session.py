@@ -169,7 +169,7 @@ class Session:
         `run` would have.
         """
         restored = checkpoint.restore_latest(
-            self.run_dir, self.algorithm, self.pinned, self.filter_dim
+            self.run_dir, self.algorithm, self.pinned, self.filter_dim, self.verdicts
         )
         if restored is None:
             log.warning(

@@ -18,8 +18,10 @@ from helpers import (
     wait_for_rows,
 )
 
+import evolve
 from evolve import cli
 from evolve.core import store
+from evolve.errors import RunFailure
 
 RUN = [
     "--env",
@@ -171,6 +173,33 @@ def test_full_disk_during_checkpointing_is_one_clear_error_and_keeps_the_last_ch
     )
     monkeypatch.setattr(store, "save", real_save)
     assert cli.main(["resume", "full", "--dir", str(tmp_path), "--quiet"]) == 0
+
+
+def test_a_run_directory_moved_mid_run_names_its_newest_checkpoint(tmp_path):
+    moved = tmp_path / "moved"
+
+    def move_after_generation_2(row):
+        if row.generation == 2:
+            (tmp_path / "m").rename(moved)
+
+    overrides = {
+        "ga.pop_size": 6,
+        "run.generations": 8,
+        "run.checkpoint_every": 1,
+        "run.target": float("inf"),
+        "evaluation.backend": "serial",
+    }
+    with pytest.raises(RunFailure) as failure:
+        evolve.run(
+            evolve.make_config(None, overrides),
+            name="m",
+            directory=tmp_path,
+            reporters=[move_after_generation_2],
+        )
+    assert str(failure.value).endswith(
+        "the run directory is gone (moved or deleted?): its gen-000002.evolve was intact"
+    )
+    assert (moved / "checkpoints" / "gen-000002.evolve").is_file()
 
 
 def test_unwritable_populations_directory_is_exit_2(tmp_path):

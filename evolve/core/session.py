@@ -161,6 +161,7 @@ class Session:
         )
         self.pinned = pinned.record(config)  # what the results depend on, in every checkpoint
         self.verdicts = checkpoint.Verdicts()  # of the run's checkpoint files
+        self.newest_checkpoint: Path | None = None  # written or resumed from by this session
 
     def resume(self) -> None:
         """Continue from the newest intact checkpoint (the records beyond it are dropped).
@@ -177,6 +178,7 @@ class Session:
             )
         else:
             self.progress = restored
+            self.newest_checkpoint = checkpoint.path_for(self.run_dir, restored.generation)
         done, limit = self.progress.generation, self.config.run.generations
         if limit < done:
             raise UsageError(
@@ -409,11 +411,22 @@ class Session:
         try:
             yield
         except OSError as exc:
-            intact = checkpoint.saved(self.run_dir)
-            kept = f"{intact[0].name} is intact" if intact else "no checkpoint was written yet"
             raise RunFailure(
-                f"cannot write {what} in {self.run_dir}: {exc.strerror or exc}; {kept}"
+                f"cannot write {what} in {self.run_dir}: {exc.strerror or exc}; {self._kept()}"
             ) from exc
+
+    def _kept(self) -> str:
+        """What a failed write leaves: the newest checkpoint this session wrote or resumed from.
+
+        The session's own record, not a listing of the run directory, which may be gone (moved
+        or deleted mid-run) while its checkpoints are intact where it went.
+        """
+        newest = self.newest_checkpoint
+        if newest is None:
+            return "no checkpoint was written yet"
+        if not self.run_dir.is_dir():
+            return f"the run directory is gone (moved or deleted?): its {newest.name} was intact"
+        return f"{newest.name} is intact"
 
     def _checkpoint(self, writers: list[CsvAppender]) -> None:
         with self._writing(
@@ -429,6 +442,7 @@ class Session:
                 self.pinned,
                 self.verdicts,
             )
+        self.newest_checkpoint = path
         log.debug("checkpoint %s", path.name)
 
     def _abandonable(self) -> AbstractContextManager[None]:

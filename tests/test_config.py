@@ -51,6 +51,11 @@ def error_of(table=None, assignments=()):
             "run.eval_block = 3: must divide eval_episodes",
         ),
         ({"run": {"seed": -1}}, "run.seed = -1: must be >= 0"),
+        (
+            {"policy": {"obs_clip": 5.0}},
+            "test.toml: policy.obs_clip = 5.0: clips standardised observations: "
+            "set normalize_obs = true too",
+        ),
         ({"env": {"id": "NoSuchEnv-v0"}}, "test.toml: env.id = 'NoSuchEnv-v0'"),
         ({"env": {"id": "fake_envs:DictObs-v0"}}, "observation space Dict"),
         (

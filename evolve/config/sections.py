@@ -78,8 +78,16 @@ class PolicySection:
         False, doc="standardise observations with running statistics of training rollouts"
     )
     obs_clip: float = setting(
-        0.0, low=0.0, doc="clip standardised observations to +-this (0: no clipping)"
+        0.0,
+        low=0.0,
+        doc="clip standardised observations to +-this (0: no clipping); needs normalize_obs",
     )
+
+    def check(self) -> list[tuple[str, str]]:
+        """Cross-field problems as (key, message): a clip without normalisation does nothing."""
+        if self.obs_clip and not self.normalize_obs:
+            return [("obs_clip", "clips standardised observations: set normalize_obs = true too")]
+        return []
 
 
 @dataclass(frozen=True)

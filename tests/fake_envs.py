@@ -68,6 +68,12 @@ gym.register(
     kwargs={"observation_space": gym.spaces.Dict({"a": gym.spaces.Discrete(2)})},
 )
 gym.register(
+    "EmptyObs-v0",
+    entry_point=Counter,
+    max_episode_steps=50,
+    kwargs={"observation_space": gym.spaces.Box(-1.0, 1.0, (0,), np.float32)},
+)
+gym.register(
     "MultiBinaryAct-v0",
     entry_point=Counter,
     max_episode_steps=50,

@@ -59,6 +59,11 @@ def error_of(table=None, assignments=()):
         ({"env": {"id": "NoSuchEnv-v0"}}, "test.toml: env.id = 'NoSuchEnv-v0'"),
         ({"env": {"id": "fake_envs:DictObs-v0"}}, "observation space Dict"),
         (
+            {"env": {"id": "fake_envs:EmptyObs-v0"}},
+            "test.toml: env.id = 'fake_envs:EmptyObs-v0': observation space Box([], [], (0,), "
+            "float32) is not supported (it has no values: a policy needs one)",
+        ),
+        (
             {"env": {"id": "fake_envs:MultiBinaryAct-v0"}},
             "action space MultiBinary(3) is not supported",
         ),

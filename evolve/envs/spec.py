@@ -1,7 +1,7 @@
 """Environment specs: resolve an id (or `module:Id`), check its spaces, make instances.
 
-Policies need a flat `Box` observation and a `Discrete` or bounded `Box` action; anything else is
-refused with a `UsageError` naming the env and the space.
+Policies need a flat `Box` observation of at least one value and a `Discrete` or bounded `Box`
+action; anything else is refused with a `UsageError` naming the env and the space.
 """
 
 import importlib
@@ -107,6 +107,10 @@ def _check_spaces(obs: gym.spaces.Space[Any], act: gym.spaces.Space[Any]) -> gym
     """The observation space, once both spaces are found supported."""
     if not (isinstance(obs, gym.spaces.Box) and len(obs.shape) == 1):
         raise UsageError(f"observation space {obs} is not supported (need a flat Box)")
+    if obs.shape[0] == 0:
+        raise UsageError(
+            f"observation space {obs} is not supported (it has no values: a policy needs one)"
+        )
     if isinstance(act, gym.spaces.Discrete):
         return obs
     if isinstance(act, gym.spaces.Box) and len(act.shape) == 1:

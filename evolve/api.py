@@ -25,7 +25,7 @@ from evolve.config import Config, Sources, build, load_source, read_toml, resolv
 from evolve.core import rundir
 from evolve.core.history import Row
 from evolve.core.reporters import Reporter, as_reporter
-from evolve.core.results import Run, load_run, saved_config
+from evolve.core.results import Run, load_run, saved_champion, saved_config
 from evolve.errors import UsageError
 
 if TYPE_CHECKING:
@@ -194,9 +194,8 @@ def evaluate(
     """
     import numpy as np
 
-    from evolve.core import champion, seeding
+    from evolve.core import seeding
     from evolve.envs import describe, import_env_module, lockstep
-    from evolve.evaluation import Setup
     from evolve.evaluation.rollout import play
     from evolve.policies import baselines
     from evolve.policies.base import Actor
@@ -224,7 +223,7 @@ def evaluate(
         cfg, info = saved_config(run_dir)
         if env is not None and env != cfg.env.id:
             raise UsageError(f"--env {env}: run {run_dir.name} was evolved on {cfg.env.id}")
-        best = champion.load(run_dir, Setup.from_config(cfg, info), cfg.policy.normalize_obs)
+        best = saved_champion(run_dir, cfg, info)
         actor, obs_filter = best.actor, best.obs_filter
         max_steps = cfg.env.max_episode_steps
         label = f"champion of {run_dir.name}"

@@ -360,9 +360,39 @@ def edit(run_dir, old, new):
 def test_an_edited_config_is_refused_naming_the_key_and_both_values(tmp_path, old, new, key):
     run_dir = half(tmp_path)
     edit(run_dir, old, new)
-    line = one_line_error(resume(tmp_path))
     recorded = old.split(" = ")[1].replace('"', "'")
-    assert f"config.toml: {key}, but run t was made with {key.split(' = ')[0]} = {recorded}" in line
+    says = f"config.toml: {key}, but run t was made with {key.split(' = ')[0]} = {recorded}"
+    assert says in one_line_error(resume(tmp_path))
+    evaluated = run_cli("evaluate", "t", "--episodes", "2", cwd=tmp_path)  # the same refusal
+    assert says in one_line_error(evaluated)
+
+
+def test_replay_and_load_run_refuse_an_edited_config_as_evaluate_does(tmp_path):
+    from evolve.viz import replay
+
+    run = evolve.run(state_config("ga", 2), name="g", directory=tmp_path)
+    edit(run.path, "max_episode_steps = 60", "max_episode_steps = 3")
+    says = "env.max_episode_steps = 3, but run g was made with env.max_episode_steps = 60"
+    for play in (replay.record, lambda path: evolve.load_run(path).champion()):
+        with pytest.raises(evolve.UsageError, match=says):
+            play(run.path)
+
+
+def test_a_normalising_champion_stripped_of_its_filter_is_refused_naming_it(tmp_path):
+    run = evolve.run(state_config("ga-normalising", 2), name="n", directory=tmp_path)
+    path = run.path / rundir.CHAMPION_FILE
+    arrays, header = store.load(path, "champion")
+    header.pop("sha256", None)
+    buffer = io.BytesIO()
+    np.savez(buffer, **{k: v for k, v in arrays.items() if not k.startswith("obs_")})
+    path.write_bytes(signed(header, buffer.getvalue()))
+    line = one_line_error(
+        run_cli("evaluate", "n", "--episodes", "2", "--dir", tmp_path, cwd=tmp_path)
+    )
+    assert line.endswith(
+        f"{path}: no observation filter (obs_mean, obs_std, obs_clip), but the run normalises "
+        "observations"
+    )
 
 
 def test_what_results_do_not_depend_on_may_change_in_config_toml(tmp_path, straight):

@@ -364,6 +364,22 @@ def _read(
     )
 
 
+def recorded_config(run_dir: Path) -> tuple[dict[str, Any], Path] | None:
+    """The config record (`pinned.record`) of the run's newest checkpoint that verifies.
+
+    Returns the record and that checkpoint's path; None when the run has no checkpoint that
+    verifies, or its newest is older than the record. Broken ones are named in a warning.
+    """
+    for path in saved(run_dir):
+        try:
+            _, meta = _verified(path)
+        except store.CorruptFile as exc:
+            log.warning("skipping checkpoint %s", exc)
+            continue
+        return (meta["config"], path) if "config" in meta else None
+    return None
+
+
 def restore_latest(
     run_dir: Path,
     algorithm: Algorithm,

@@ -2,7 +2,9 @@
 
 Every checkpoint records it (`record`); a resume compares the run's `config.toml` with the
 record of the checkpoint it resumes from and refuses any difference (`check`), naming the key and
-both values, so an edited `config.toml` can never make a hybrid run. `CHANGEABLE` is what results
+both values, so an edited `config.toml` can never make a hybrid run. What plays the champion
+(`evaluate`, `replay`, `load_run(...).champion()`) compares it with the newest checkpoint's
+record the same way, so it never plays the champion under another config. `CHANGEABLE` is what results
 do not depend on: where and how the generations are evaluated (workers, backend, Ray address,
 chunking, chunk timeout, retries), how often checkpoints are written and kept, and the generation
 limit (`resume --generations`). Checkpoints written before the record existed resume unchecked.
@@ -48,6 +50,6 @@ def check(recorded: dict[str, Any], current: dict[str, Any], run_dir: Path, sour
             now = show(current[key]) if key in current else "(not set)"
             raise UsageError(
                 f"{run_dir / CONFIG_FILE}: {key} = {now}, but run {run_dir.name} was made with "
-                f"{key} = {show(recorded[key])} (checkpoint {source.name}); a resume may change "
-                f"only {', '.join(CHANGEABLE)}"
+                f"{key} = {show(recorded[key])} (checkpoint {source.name}); only "
+                f"{', '.join(CHANGEABLE)} may change in it"
             )

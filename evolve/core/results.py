@@ -17,7 +17,7 @@ import numpy as np
 
 from evolve import config
 from evolve.config import Config
-from evolve.core import champion, history, rundir
+from evolve.core import champion, checkpoint, history, pinned, rundir
 from evolve.envs import EnvInfo, check_saved_env
 from evolve.errors import UsageError
 from evolve.evaluation import Setup
@@ -26,12 +26,25 @@ if TYPE_CHECKING:
     from evolve.core.session import Outcome
 
 
+def saved_champion(run_dir: Path, cfg: Config, info: EnvInfo) -> champion.Champion:
+    """The run's champion, under the config it was evolved with.
+
+    `UsageError` naming the key, as a resume does (`pinned.check`), if `cfg` (its
+    `config.toml`) differs from the record of the run's newest checkpoint in anything results
+    depend on: an edited episode limit or activation would play another policy.
+    """
+    found = checkpoint.recorded_config(run_dir)
+    if found is not None:
+        pinned.check(found[0], pinned.record(cfg), run_dir, found[1])
+    return champion.load(run_dir, Setup.from_config(cfg, info), cfg.policy.normalize_obs)
+
+
 class Policy:
     """A saved champion as a function of raw observations (greedy actions, its filter applied)."""
 
-    def __init__(self, setup: Setup, run_dir: Path, normalizes: bool) -> None:
-        self._champion = champion.load(run_dir, setup, normalizes)
-        self._obs_dim = setup.info.obs_dim
+    def __init__(self, best: champion.Champion, obs_dim: int) -> None:
+        self._champion = best
+        self._obs_dim = obs_dim
 
     def __call__(self, observation: Any) -> Any:
         """The action for one observation `(obs_dim,)`, or actions for a batch `(n, obs_dim)`."""
@@ -72,8 +85,7 @@ class Run:
 
     def champion(self) -> Policy:
         """The best individual so far, as a policy callable on observations."""
-        setup = Setup.from_config(self.config, self.env)
-        return Policy(setup, self.path, self.config.policy.normalize_obs)
+        return Policy(saved_champion(self.path, self.config, self.env), self.env.obs_dim)
 
 
 def read_history(run_dir: Path) -> dict[str, np.ndarray]:

@@ -21,11 +21,10 @@ from matplotlib import font_manager
 from PIL import Image, ImageDraw, ImageFont
 
 from evolve import config, envs
-from evolve.core import champion, rundir, seeding
-from evolve.core.results import saved_config
+from evolve.core import rundir, seeding
+from evolve.core.results import saved_champion, saved_config
 from evolve.envs import EnvInfo, checks
 from evolve.errors import EnvFault, UsageError
-from evolve.evaluation import Setup
 
 HEADER = 60  # pixels of the two-line text strip above each frame
 HOLD_SECONDS = 1.5  # how long the last frame stays before the GIF loops
@@ -124,7 +123,7 @@ def record(run_dir: Path, seed: int = 0, on_frame: FrameSink | None = None) -> R
     if seed < 0:
         raise UsageError(f"--seed {seed}: must be >= 0")
     cfg, info = saved_config(run_dir)
-    best = champion.load(run_dir, Setup.from_config(cfg, info), cfg.policy.normalize_obs)
+    best = saved_champion(run_dir, cfg, info)
     episode_seed = seeding.evaluate_episode_seeds(seed, 1)[0]
     _headless()
     _check_renders(info, cfg.env.max_episode_steps)

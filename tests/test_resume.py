@@ -344,8 +344,9 @@ def test_a_planted_module_env_is_never_imported_from_a_saved_run(tmp_path):
             call(run_dir)
     assert not pwned.exists()
     named = ["--env-module", "populations.R.payload"]  # the user trusts it: it runs
-    assert run_cli("evaluate", "R", "--episodes", "2", *named, cwd=tmp_path).returncode == 0
+    line = one_line_error(run_cli("evaluate", "R", "--episodes", "2", *named, cwd=tmp_path))
     assert pwned.exists()
+    assert "env.id = 'populations.R.payload:CartPole-v1', but run R was made with" in line
 
 
 def sleepy_evaluating(marker):

@@ -129,9 +129,8 @@ def mujoco_workload(generations: int, chunk: int) -> MujocoWorkload | None:
             options = PlayOptions(obs_filter=stats.filter(cfg.policy.obs_clip), obs_stats=True)
             result = evaluator.evaluate(algo.ask(), seeds, options)
             algo.tell(result.fitness, result)
-            if result.obs_sums is not None:
-                sums = result.obs_sums
-                stats.add(sums.count, sums.total, sums.squares)
+            if result.obs_moments is not None:
+                stats.add(result.obs_moments)
         seeds = seeding.training_episode_seeds(cfg.run.seed, generations, 1)
         options = PlayOptions(obs_filter=stats.filter(cfg.policy.obs_clip), obs_stats=True)
         candidates = np.asarray(algo.ask())[:chunk]

@@ -160,3 +160,33 @@ class Sleepy(Counter):
 
 
 gym.register("Sleepy-v0", entry_point=Sleepy, max_episode_steps=50)
+
+
+class Offset(Counter):
+    """Counter whose first coordinate, float64, is shifted by `offset`: [offset + t / length, a].
+
+    Offset 1e8 varies by 1 around 1e8 (float32 would hold it as a constant); offset 1e200 is
+    finite in float64 only.
+    """
+
+    def __init__(self, offset: float = 1e8):
+        super().__init__(length=20)
+        self.offset = offset
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float64)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs, info = super().reset(seed=seed, options=options)
+        return self._shifted(obs), info
+
+    def step(self, action: Any):
+        obs, reward, terminated, truncated, info = super().step(action)
+        return self._shifted(obs), reward, terminated, truncated, info
+
+    def _shifted(self, obs: np.ndarray) -> np.ndarray:
+        shifted = obs.astype(np.float64)
+        shifted[0] += self.offset
+        return shifted
+
+
+gym.register("Offset-v0", entry_point=Offset, max_episode_steps=50)
+gym.register("HugeObs-v0", entry_point=Offset, kwargs={"offset": 1e200}, max_episode_steps=50)

@@ -12,7 +12,7 @@ import pytest
 from helpers import setup_for
 
 from evolve.evaluation import Evaluator, PlayOptions
-from evolve.policies.normalization import ObsStats
+from evolve.policies.normalization import Moments, ObsStats
 
 pytest.importorskip("mujoco")
 
@@ -20,13 +20,13 @@ STEPS = 60
 
 
 def by_hand(env, params, obs_filter, seed):
-    """The return of z @ W + b clipped to the bounds, z the filtered float32 observation."""
+    """The return of z @ W + b clipped to the bounds, z the float64 observation filtered."""
     n_obs, n_act = env.observation_space.shape[0], env.action_space.shape[0]
     w, b = params[: n_obs * n_act].reshape(n_obs, n_act), params[n_obs * n_act :]
     obs, _ = env.reset(seed=seed)
     total, done = 0.0, False
     while not done:
-        z = obs_filter(obs.astype(np.float32)[None])[0]
+        z = obs_filter(obs[None])[0]  # float64 through the filter, then float32
         action = np.clip(z @ w + b, env.action_space.low, env.action_space.high)
         obs, reward, terminated, truncated, _ = env.step(action)
         total += float(reward)
@@ -41,7 +41,7 @@ def test_evolves_returns_are_gymnasiums_for_a_normalised_linear_policy(env_id):
     rng = np.random.default_rng(3)
     stats = ObsStats.empty(info.obs_dim)
     seen = rng.normal(0.5, 2.0, size=(50, info.obs_dim))
-    stats.add(np.array([50]), seen.sum(axis=0)[None], np.square(seen).sum(axis=0)[None])
+    stats.add(Moments(np.array([50]), seen.mean(axis=0)[None], seen.var(axis=0)[None] * 50))
     obs_filter = stats.filter(0.0)
     params = rng.normal(0.0, 0.3, size=(5, vectors.n_params)).astype(np.float32)
     seeds = [[7], [7], [8], [9], [10]]

@@ -7,12 +7,12 @@ from helpers import outcome, setup_for
 
 import evolve
 from evolve.algorithms import ALGORITHMS
-from evolve.core import store
+from evolve.core import checkpoint, store
 from evolve.core.seeding import training_episode_seeds
 from evolve.envs.lockstep import open_lockstep
 from evolve.evaluation import Evaluator, PlayOptions, Setup
 from evolve.evaluation.rollout import play
-from evolve.policies.normalization import ObsFilter, ObsStats
+from evolve.policies.normalization import Moments, ObsFilter, ObsStats
 
 NORMALISED = {
     "env.id": "Pendulum-v1",
@@ -29,12 +29,21 @@ NORMALISED = {
 }
 
 
+def moments_of(*batches):
+    """The moments of batches of observations, one group each."""
+    return Moments(
+        np.array([len(b) for b in batches]),
+        np.array([b.mean(axis=0) for b in batches]),
+        np.array([((b - b.mean(axis=0)) ** 2).sum(axis=0) for b in batches]),
+    )
+
+
 def test_running_statistics_equal_those_of_all_observations_at_once():
     rng = np.random.default_rng(0)
     batches = [rng.normal(5.0, 3.0, size=(n, 3)) for n in (7, 1, 30, 12)]
     stats = ObsStats.empty(3)
-    for batch in batches:  # as if each batch were one individual's observations
-        stats.add(np.array([len(batch)]), batch.sum(axis=0)[None], (batch**2).sum(axis=0)[None])
+    stats.add(moments_of(*batches[:2]))  # as if each batch were one individual's observations
+    stats.add(moments_of(*batches[2:]))
     every = np.concatenate(batches)
     np.testing.assert_allclose(stats.mean, every.mean(axis=0), rtol=1e-12)
     np.testing.assert_allclose(stats.variance, every.var(axis=0, ddof=1), rtol=1e-10)
@@ -44,19 +53,19 @@ def test_running_statistics_equal_those_of_all_observations_at_once():
 
 def test_a_constant_coordinate_is_filtered_to_zero_not_blown_up():
     stats = ObsStats.empty(2)
-    stats.add(np.array([3]), np.array([[3.0, 6.0]]), np.array([[3.0, 14.0]]))
+    stats.add(moments_of(np.array([[1.0, 1.0], [1.0, 2.0], [1.0, 3.0]])))
     assert stats.filter(0.0)(np.array([[1.0, 2.0]], dtype=np.float32))[0, 0] == 0.0
     assert ObsStats.empty(2).filter(0.0)(np.array([[4.0, -2.0]], dtype=np.float32)).tolist() == [
         [4.0, -2.0]
     ]  # nothing seen yet: the identity
 
 
-def test_an_individuals_sums_do_not_depend_on_its_chunk():
+def test_an_individuals_moments_do_not_depend_on_its_chunk():
     setup = setup_for("Pendulum-v1", hidden=(4,), max_episode_steps=30)
     params = np.random.default_rng(1).normal(size=(6, setup.representation.n_params))
     options = PlayOptions(obs_stats=True)
     with Evaluator(setup, "serial", 1, 1) as evaluator:
-        whole = evaluator.evaluate(params, [11, 12, 13], options).obs_sums
+        whole = evaluator.evaluate(params, [11, 12, 13], options).obs_moments
     lockstep = open_lockstep(setup.info, 30, True)
     parts = [
         play(
@@ -64,14 +73,58 @@ def test_an_individuals_sums_do_not_depend_on_its_chunk():
             lockstep,
             [11, 12, 13],
             obs_stats=True,
-        ).obs_sums
+        ).obs_moments
         for a, b in ((0, 1), (1, 4), (4, 6))
     ]
     assert whole is not None and all(p is not None for p in parts)
-    for name in ("count", "total", "squares"):
+    for name in ("count", "mean", "m2"):
         together = np.concatenate([getattr(p, name) for p in parts])
         assert np.array_equal(getattr(whole, name), together)
     assert whole.count.tolist() == [90] * 6  # 3 episodes of 30 steps, every observation seen
+
+
+SHIFTED = {  # Counter's [t / 20, a] with offset + t / 20 in a float64 space (fake_envs.Offset)
+    "policy.normalize_obs": True,
+    "ga.pop_size": 6,
+    "run.generations": 3,
+    "run.target": float("inf"),
+    "evaluation.episodes": 2,
+    "evaluation.backend": "serial",
+}
+
+
+def test_a_normalising_run_on_finite_observations_of_1e200_fails_no_individual(tmp_path, caplog):
+    overrides = {**SHIFTED, "env.id": "fake_envs:HugeObs-v0"}
+    run = evolve.run(evolve.make_config(None, overrides), name="huge", directory=tmp_path)
+    assert not run.history["failed"].any() and (run.history["best"] == 20).all()
+    assert "NaN/inf" not in caplog.text  # float32 held 1e200 as inf
+
+
+def test_a_coordinate_of_1e8_plus_minus_1_keeps_its_std_and_is_not_filtered_out(tmp_path):
+    overrides = {**SHIFTED, "env.id": "fake_envs:Offset-v0"}
+    run = evolve.run(evolve.make_config(None, overrides), name="offset", directory=tmp_path)
+    arrays, _ = store.load(checkpoint.path_for(run.path, 3), "checkpoint")
+    saved = {k.removeprefix("obs_stats."): v for k, v in arrays.items() if "obs_stats." in k}
+    stats = ObsStats.from_arrays(saved, 2)
+    # every episode's first coordinate, whatever the actions: 3 generations x 6 x 2 episodes
+    seen = np.tile(np.arange(20) / 20, 3 * 6 * 2)
+    assert stats.count == seen.size and stats.mean[0] == pytest.approx(1e8 + seen.mean())
+    obs_filter = stats.filter(0.0)
+    assert obs_filter.std[0] == pytest.approx(seen.std(ddof=1), rel=1e-6)  # not 0, not inf
+    z = obs_filter(np.array([[1e8 + 1.0, 0.0]]))[0, 0]  # not filtered to 0 as a constant is
+    assert z == pytest.approx((1.0 - seen.mean()) / seen.std(ddof=1), rel=1e-5)
+
+
+def test_a_float32_filter_saved_by_older_versions_filters_as_it_did_then():
+    rng = np.random.default_rng(5)
+    mean, std = (rng.normal(size=3).astype(np.float32) for _ in range(2))
+    std = np.abs(std) + np.float32(0.5)
+    old = ObsFilter.from_arrays({"obs_mean": mean, "obs_std": std, "obs_clip": np.array(2.0)}, 3)
+    obs = rng.normal(0.0, 3.0, size=(200, 3))
+    then = np.clip((obs.astype(np.float32) - mean) / std, -2.0, 2.0)  # float32 arithmetic
+    assert then.dtype == np.float32 and np.array_equal(old(obs), then)
+    now = ObsFilter(mean.astype(np.float64), std.astype(np.float64), 2.0)
+    assert not np.array_equal(now(obs), then)  # a float64 filter would play another policy
 
 
 @pytest.mark.parametrize("workers", [1, 2, 3])
@@ -90,6 +143,22 @@ def test_a_normalising_run_is_identical_on_any_workers(tmp_path, workers):
         directory=tmp_path,
     )
     assert outcome(pooled.path) == outcome(serial.path)
+
+
+def test_float64_statistics_are_the_same_bits_on_any_workers_and_chunks(tmp_path):
+    saved = []
+    for name, evaluation in (
+        ("serial", {}),
+        ("pooled", {"evaluation.backend": "process", "evaluation.workers": 2}),
+    ):
+        overrides = {**SHIFTED, "env.id": "fake_envs:Offset-v0", "evaluation.chunks_per_worker": 3}
+        run = evolve.run(
+            evolve.make_config(None, overrides | evaluation), name=name, directory=tmp_path
+        )
+        arrays, _ = store.load(checkpoint.path_for(run.path, 3), "checkpoint")
+        saved.append({k: v for k, v in arrays.items() if k.startswith("obs_stats.")})
+    assert saved[0].keys() == saved[1].keys() == {f"obs_stats.{k}" for k in ("count", "mean", "m2")}
+    assert all(np.array_equal(saved[0][k], saved[1][k]) for k in saved[0])
 
 
 def test_a_normalising_run_resumes_exactly_and_its_champion_keeps_its_filter(tmp_path):

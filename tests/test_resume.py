@@ -237,7 +237,7 @@ def test_progress_round_trip_through_a_checkpoint(tmp_path):
     from evolve.core import seeding
     from evolve.policies.heads import BinaryHead
     from evolve.policies.mlp import MLPLayout
-    from evolve.policies.normalization import ObsStats
+    from evolve.policies.normalization import Moments, ObsStats
     from evolve.policies.vectors import ParameterVectors
 
     rep = ParameterVectors(MLPLayout((2, 2, 1), "tanh", BinaryHead()))
@@ -248,7 +248,7 @@ def test_progress_round_trip_through_a_checkpoint(tmp_path):
     a = ga(0)
     a.tell(np.arange(6, dtype=np.float64))
     stats = ObsStats.empty(2)
-    stats.add(np.array([3]), np.array([[3.0, 6.0]]), np.array([[5.0, 14.0]]))
+    stats.add(Moments(np.array([3]), np.array([[1.0, 2.0]]), np.array([[2.0, 2.0]])))
     progress = checkpoint.Progress(
         generation=1,
         env_steps=10,

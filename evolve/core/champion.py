@@ -36,10 +36,13 @@ class Champion:
     meta: dict[str, Any]
 
     def act(self, obs: np.ndarray, step: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """Greedy actions `(n, ...)` for raw observations `(n, obs_dim)`, and which are finite."""
-        seen = np.asarray(obs, dtype=np.float32)[None]
-        if self.obs_filter is not None:
-            seen = self.obs_filter(seen)
+        """Greedy actions `(n, ...)` for raw observations `(n, obs_dim)`, and which are finite.
+
+        The observations are filtered as they come (float64 for a float64 space, as in training)
+        and only then cast to the policy's float32.
+        """
+        raw = np.asarray(obs)[None]
+        seen = raw.astype(np.float32) if self.obs_filter is None else self.obs_filter(raw)
         actions, finite = self.actor.act(seen, step)
         return actions[0], finite[0]
 

@@ -3,7 +3,7 @@
 An impossible configuration (a population of 150 policies of 10^10 parameters) would otherwise
 make a run directory and then fail with MemoryError, or have its workers killed by the kernel.
 The algorithm estimates what its state and a generation's candidates take (`memory_bytes`), and
-their lockstep rollouts take about `SLOT_BYTES` per (candidate, episode) slot; a run needing more
+their lockstep rollouts take about `slot_bytes` per (candidate, episode) slot; a run needing more
 than the memory available now (Linux's MemAvailable, else the physical memory) is refused with
 one line.
 """
@@ -13,7 +13,7 @@ from pathlib import Path
 
 from evolve.algorithms import ALGORITHMS
 from evolve.config import Config
-from evolve.envs import EnvInfo
+from evolve.envs import EnvInfo, checks
 from evolve.errors import UsageError
 
 GIB = 2**30
@@ -22,10 +22,12 @@ GIB = 2**30
 def slot_bytes(cfg: Config, info: EnvInfo) -> int:
     """Roughly what one episode of a rollout holds.
 
-    Its observations (float32, thrice: the grid, the env's answer, a copy), each hidden layer's
-    activations (float32, twice) and the rollout's bookkeeping.
+    Its observations (thrice in the space's dtype, float32 or float64: the grid, the env's
+    answer, a copy), each hidden layer's activations (float32, twice) and the rollout's
+    bookkeeping.
     """
-    return 12 * info.obs_dim + 8 * sum(cfg.policy.hidden) + 64
+    width = checks.observation_dtype(info.observation_space).itemsize
+    return 3 * width * info.obs_dim + 8 * sum(cfg.policy.hidden) + 64
 
 
 def available_bytes() -> int:

@@ -18,7 +18,7 @@ import numpy as np
 from evolve import config
 from evolve.config import Config
 from evolve.core import champion, checkpoint, history, pinned, rundir
-from evolve.envs import EnvInfo, check_saved_env
+from evolve.envs import EnvInfo, check_saved_env, checks
 from evolve.errors import UsageError
 from evolve.evaluation import Setup
 
@@ -42,13 +42,14 @@ def saved_champion(run_dir: Path, cfg: Config, info: EnvInfo) -> champion.Champi
 class Policy:
     """A saved champion as a function of raw observations (greedy actions, its filter applied)."""
 
-    def __init__(self, best: champion.Champion, obs_dim: int) -> None:
+    def __init__(self, best: champion.Champion, info: EnvInfo) -> None:
         self._champion = best
-        self._obs_dim = obs_dim
+        self._obs_dim = info.obs_dim
+        self._dtype = checks.observation_dtype(info.observation_space)  # as training casts them
 
     def __call__(self, observation: Any) -> Any:
         """The action for one observation `(obs_dim,)`, or actions for a batch `(n, obs_dim)`."""
-        obs = np.asarray(observation, dtype=np.float32)
+        obs = np.asarray(observation, dtype=self._dtype)
         if obs.shape[-1:] != (self._obs_dim,) or obs.ndim > 2:
             raise ValueError(
                 f"expected observations shaped ({self._obs_dim},) or (n, {self._obs_dim})"
@@ -85,7 +86,7 @@ class Run:
 
     def champion(self) -> Policy:
         """The best individual so far, as a policy callable on observations."""
-        return Policy(saved_champion(self.path, self.config, self.env), self.env.obs_dim)
+        return Policy(saved_champion(self.path, self.config, self.env), self.env)
 
 
 def read_history(run_dir: Path) -> dict[str, np.ndarray]:

@@ -297,9 +297,8 @@ class Session:
         shift = self.config.evaluation.reward_shift
         learned = training.fitness - shift * training.lengths.mean(axis=1) if shift else None
         algo.tell(training.fitness if learned is None else learned, training)
-        if p.obs_stats is not None and training.obs_sums is not None:
-            sums = training.obs_sums
-            p.obs_stats.add(sums.count, sums.total, sums.squares)
+        if p.obs_stats is not None and training.obs_moments is not None:
+            p.obs_stats.add(training.obs_moments)
         steps_before, p.env_steps = p.env_steps, p.env_steps + result.env_steps
         p.evaluations += len(batch)
         changed = self._update_champion(

@@ -43,8 +43,17 @@ def _wrong_observation(obs: Sequence[Any], space: gym.spaces.Space[Any]) -> str:
     return "that do not stack"
 
 
+def observation_dtype(space: gym.spaces.Space[Any]) -> np.dtype:
+    """The float dtype that holds every value of a space's dtype.
+
+    float32, or float64 for a float64 space (or 32- or 64-bit integers), whose values float32
+    would round or overflow.
+    """
+    return np.promote_types(space.dtype or np.float32, np.float32)
+
+
 def observations(env_id: str, space: gym.spaces.Space[Any], obs: Sequence[Any]) -> np.ndarray:
-    """One observation per env, stacked to `(n, obs_dim)` float32.
+    """One observation per env, stacked to `(n, obs_dim)` of the space's `observation_dtype`.
 
     Raises:
         EnvValueError: an observation whose shape is not the space's, or not a real array.
@@ -57,7 +66,7 @@ def observations(env_id: str, space: gym.spaces.Space[Any], obs: Sequence[Any]) 
     ):
         what = _wrong_observation(obs, space)
         raise EnvValueError(env_id, f"returned an observation {what}; its space is {space}")
-    return stacked.astype(np.float32, copy=False).reshape(len(obs), -1)
+    return stacked.astype(observation_dtype(space), copy=False).reshape(len(obs), -1)
 
 
 def rewards(env_id: str, values: Sequence[Any]) -> np.ndarray:

@@ -37,7 +37,11 @@ class Lockstep(Protocol):
     bounded: bool
 
     def reset(self, seeds: Sequence[int]) -> np.ndarray:
-        """Start one episode per seed; returns observations `(n, obs_dim)` float32."""
+        """Start one episode per seed; returns observations `(n, obs_dim)`.
+
+        float32, or float64 for an env whose observation space is float64
+        (`checks.observation_dtype`): the rollout casts to float32 only after the filter.
+        """
         ...
 
     def step(self, actions: np.ndarray) -> Step:

@@ -23,10 +23,10 @@ from evolve.envs import import_env_module, lockstep
 from evolve.errors import RunFailure, UsageError
 from evolve.evaluation.chunks import chunk_bounds
 from evolve.evaluation.pool import TaskLost, WorkerPool
-from evolve.evaluation.rollout import Episodes, ObsSums, Seeds, Trajectory, play
+from evolve.evaluation.rollout import Episodes, Seeds, Trajectory, play
 from evolve.evaluation.setup import Setup
 from evolve.policies.base import Batch
-from evolve.policies.normalization import ObsFilter
+from evolve.policies.normalization import Moments, ObsFilter
 
 log = logging.getLogger("evolve.evaluation")
 T = TypeVar("T")  # what a task returns
@@ -64,7 +64,7 @@ class Evaluation:
         reasons: what failed each failed candidate, by index.
         trajectories: the recorded episodes, when asked for (candidate-major).
         sample_key: the key of the noise that sampled the actions (None: greedy).
-        obs_sums: the observations each candidate saw, added up, when asked for.
+        obs_moments: the moments of the observations each candidate saw, when asked for.
     """
 
     fitness: np.ndarray
@@ -74,7 +74,7 @@ class Evaluation:
     reasons: dict[int, str]
     trajectories: list[Trajectory] = field(default_factory=list)
     sample_key: int | None = None
-    obs_sums: ObsSums | None = None
+    obs_moments: Moments | None = None
 
     @property
     def env_steps(self) -> int:
@@ -83,7 +83,7 @@ class Evaluation:
 
     def rows(self, start: int, stop: int) -> "Evaluation":
         """The evaluation of candidates `start` to `stop - 1`, renumbered from 0."""
-        rows, sums = slice(start, stop), self.obs_sums
+        rows, moments = slice(start, stop), self.obs_moments
         return Evaluation(
             self.fitness[rows],
             self.returns[rows],
@@ -96,9 +96,7 @@ class Evaluation:
                 if start <= t.individual < stop
             ],
             self.sample_key,
-            None
-            if sums is None
-            else ObsSums(sums.count[rows], sums.total[rows], sums.squares[rows]),
+            None if moments is None else moments[rows],
         )
 
 
@@ -163,15 +161,13 @@ def _combine(parts: list[Episodes], sample_key: int | None) -> Evaluation:
     failed = failed | overflowed
     fitness = np.where(failed, np.nan, fitness)
     lengths = np.concatenate([p.lengths for p in parts])
-    sums = [p.obs_sums for p in parts]
-    obs_sums = None
-    if all(s is not None for s in sums) and sums:
-        obs_sums = ObsSums(
-            *(np.concatenate([getattr(s, k) for s in sums]) for k in ("count", "total", "squares"))
+    found = [p.obs_moments for p in parts]
+    moments = None
+    if found and all(m is not None for m in found):
+        moments = Moments(
+            *(np.concatenate([getattr(m, k) for m in found]) for k in ("count", "mean", "m2"))
         )
-    return Evaluation(
-        fitness, returns, lengths, failed, reasons, trajectories, sample_key, obs_sums
-    )
+    return Evaluation(fitness, returns, lengths, failed, reasons, trajectories, sample_key, moments)
 
 
 class Pool(Protocol):

@@ -6,8 +6,9 @@ into blocks of episodes). An episode stops costing env work as soon as it ends; 
 the forward pass once all its episodes have ended. An individual whose observation, reward or
 network output is NaN or inf, or whose return overflows, is marked failed and stopped. With an
 observation filter, the policy sees (and a recording keeps) filtered observations; with
-`obs_stats`, the raw observations each policy saw are added up per individual, for the running
-normalisation statistics.
+`obs_stats`, the raw observations each policy saw are summed up per individual (their
+`Moments`), for the running normalisation statistics. Observations stay in the lockstep's dtype
+(float64 for an env whose space is float64) until the filter or the policy's float32 input.
 """
 
 from collections.abc import Sequence
@@ -17,7 +18,7 @@ import numpy as np
 
 from evolve.envs.lockstep import Lockstep
 from evolve.policies.base import Actor
-from evolve.policies.normalization import ObsFilter
+from evolve.policies.normalization import Moments, ObsFilter, merged
 
 Seeds = Sequence[int] | np.ndarray
 """Env reset seeds: E shared by every individual, or a `(P, E)` array, each individual's own."""
@@ -29,23 +30,16 @@ class Trajectory:
 
     individual: int  # row in the rollout
     episode: int  # index among the rollout's seeds (addresses the sampling noise, with the step)
-    obs: np.ndarray  # (T, obs_dim) float32, the observation each action answered
+    obs: np.ndarray  # (T, obs_dim) float32, what the policy saw before each action
     actions: np.ndarray  # (T,) or (T, k): the env actions
     rewards: np.ndarray  # (T,) float64
-
-
-@dataclass
-class ObsSums:
-    """Each individual's observations added up: `(P,)` counts, `(P, d)` sums and squares."""
-
-    count: np.ndarray
-    total: np.ndarray
-    squares: np.ndarray
 
 
 class _SlotSums:
     """Per-slot float64 sums of the observations the policy saw, added step by step.
 
+    Each slot adds up the deviations of its observations from its first (the shift), and
+    their squares: small numbers, whatever the observations' magnitude, so nothing cancels.
     The live slots' sums are kept in lockstep order, so that each step adds to them in place
     (no scatter); `end` files a finished slot's sums under its slot. Every live slot has been in
     every `add` so far (slots only ever leave), so a slot's count is the number of adds before
@@ -54,35 +48,58 @@ class _SlotSums:
 
     def __init__(self, slots: int, obs_dim: int) -> None:
         self.count = np.zeros(slots, dtype=np.int64)
+        self.shift = np.zeros((slots, obs_dim))
         self.total = np.zeros((slots, obs_dim))
         self.squares = np.zeros((slots, obs_dim))
         self._adds = 0
-        self._total = np.zeros((slots, obs_dim))  # of the live slots, in lockstep order
+        self._shift = np.zeros((slots, obs_dim))  # of the live slots, in lockstep order
+        self._total = np.zeros((slots, obs_dim))
         self._squares = np.zeros((slots, obs_dim))
 
     def add(self, obs: np.ndarray) -> None:
         """Add the observations of every live slot, `(live, obs_dim)` in lockstep order."""
+        if self._adds == 0:
+            self._shift[...] = obs
         self._adds += 1
-        np.add(self._total, obs, out=self._total)  # float32 to float64 is exact
-        self._squares += np.multiply(obs, obs, dtype=np.float64)
+        deviation = np.subtract(obs, self._shift, dtype=np.float64)
+        self._total += deviation
+        self._squares += deviation * deviation
 
     def end(self, done_slots: np.ndarray, finished: np.ndarray) -> None:
         """File the finished live slots' sums (`finished`: a mask over the live slots)."""
         self.count[done_slots] = self._adds
-        self.total[done_slots] = self._total[finished]
-        self.squares[done_slots] = self._squares[finished]
+        for filed, live in (
+            (self.shift, self._shift),
+            (self.total, self._total),
+            (self.squares, self._squares),
+        ):
+            filed[done_slots] = live[finished]
         going = ~finished
-        self._total, self._squares = self._total[going], self._squares[going]
-
-    def per_individual(self, n_ind: int, failed: np.ndarray) -> ObsSums:
-        """Sums over each individual's episodes, in episode order; zero for failed ones."""
-        keep = ~failed
-        count = self.count.reshape(n_ind, -1).sum(axis=1) * keep
-        total, squares = (
-            a.reshape(n_ind, -1, a.shape[1]).sum(axis=1) * keep[:, None]
-            for a in (self.total, self.squares)
+        self._shift, self._total, self._squares = (
+            a[going] for a in (self._shift, self._total, self._squares)
         )
-        return ObsSums(count, total, squares)
+
+    def per_individual(self, n_ind: int, failed: np.ndarray) -> Moments:
+        """Each individual's episodes merged in episode order; empty for failed ones.
+
+        A slot that ended before its first observation has sums of 0: mean and M2 0, as an empty
+        group's are. Where the squares overflow (a spread beyond about 1e154), M2 is inf.
+        """
+        n = np.maximum(self.count, 1)[:, None]
+        m2 = np.maximum(self.squares - self.total * (self.total / n), 0.0)
+        slots = Moments(
+            self.count, self.shift + self.total / n, np.where(np.isinf(self.squares), np.inf, m2)
+        )
+        n_ep = len(self.count) // n_ind
+        moments = slots[0::n_ep]  # slot p * E + e: each individual's episode 0
+        for episode in range(1, n_ep):
+            moments = merged(moments, slots[episode::n_ep])
+        kept = ~failed
+        return Moments(
+            moments.count * kept,
+            np.where(kept[:, None], moments.mean, 0.0),
+            np.where(kept[:, None], moments.m2, 0.0),
+        )
 
 
 @dataclass
@@ -95,7 +112,8 @@ class Episodes:
         failed: `(P,)` True where a NaN/inf stopped the individual.
         reasons: what failed each failed individual, by row.
         trajectories: with `record=True`, every episode, individual-major.
-        obs_sums: with `obs_stats=True`, the observations each individual saw, added up.
+        obs_moments: with `obs_stats=True`, the moments of the observations each individual
+            saw (`normalization.Moments`: `(P,)` counts, `(P, d)` means and M2s).
     """
 
     returns: np.ndarray
@@ -103,7 +121,7 @@ class Episodes:
     failed: np.ndarray
     reasons: dict[int, str] = field(default_factory=dict)
     trajectories: list[Trajectory] = field(default_factory=list)
-    obs_sums: ObsSums | None = None
+    obs_moments: Moments | None = None
 
 
 def _line_type(a: np.ndarray) -> np.dtype:
@@ -161,7 +179,7 @@ def play(
             each individual's own.
         record: keep every step's observation, action and reward (for policy gradients).
         obs_filter: what the policies see of each observation (None: the observation itself).
-        obs_stats: add up the raw observations each individual's policy saw.
+        obs_stats: sum up the raw observations each individual's policy saw (`Moments`).
 
     """
     with np.errstate(over="ignore", invalid="ignore"):  # non-finite values are detected
@@ -202,6 +220,12 @@ def _play(
     dropped = False  # slots ended since the last look for individuals with none left
     step = 0
 
+    def seen(observations: np.ndarray) -> np.ndarray:
+        """What the policies see of observations: filtered or as they are, float32."""
+        if obs_filter is None:
+            return observations.astype(np.float32, copy=False)
+        return obs_filter(observations)
+
     def fail(bad: np.ndarray, what: str) -> None:
         for slot in slots[bad]:
             row = int(slot) // n_ep
@@ -240,7 +264,7 @@ def _play(
                 flat_lines = flat.view(line)
                 lines = np.searchsorted(rows, slots // n_ep) * n_ep + slots % n_ep
                 where = None if slots.size == flat.shape[0] else lines
-        actions, finite = actor.act(grid if obs_filter is None else obs_filter(grid), step)
+        actions, finite = actor.act(seen(grid), step)
         if np.count_nonzero(finite) < finite.size:
             bad = ~finite.reshape(-1)
             if where is not None:
@@ -253,12 +277,10 @@ def _play(
         actions = actions.reshape(flat.shape[0], *actions.shape[2:])
         live_actions = actions if where is None else actions[where]
         if recorder is not None:
-            seen = flat.copy() if where is None else flat[where]
-            if obs_filter is not None:
-                seen = obs_filter(seen)
+            before = seen(flat.copy() if where is None else flat[where])
         obs, rewards, done = lockstep.step(live_actions)
         if recorder is not None:
-            recorder.add(slots, seen, live_actions, rewards)
+            recorder.add(slots, before, live_actions, rewards)
         step += 1
         running += rewards
         failures = False
@@ -286,5 +308,5 @@ def _play(
         elif sums is not None:
             sums.add(obs)
     trajectories = recorder.trajectories(n_ind, n_ep) if recorder is not None else []
-    obs_sums = sums.per_individual(n_ind, failed) if sums is not None else None
-    return Episodes(returns, lengths, failed, reasons, trajectories, obs_sums)
+    obs_moments = sums.per_individual(n_ind, failed) if sums is not None else None
+    return Episodes(returns, lengths, failed, reasons, trajectories, obs_moments)

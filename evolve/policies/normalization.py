@@ -1,17 +1,24 @@
 """Observation normalisation: running statistics of training rollouts, and the filter they give.
 
-Every policy of an evaluation sees `clip((obs - mean) / std)` of the statistics so far.
+Every policy of an evaluation sees `clip((obs - mean) / std)` of the statistics so far, computed
+in float64 (observations of 1e200, or of 1e8 +- 1, are finite and distinct there, not in float32)
+and cast to float32 for the policy.
 
-Workers add up each individual's observations (count, sum, sum of squares, float64, step by step)
-while they play; the session stacks the individuals in population order, sums them, and merges
-the generation into the running statistics with Chan et al.'s pairwise update. Each individual's
-sums are computed by the same additions whatever chunk it is played in, and the population's are
-summed in one fixed order, so the statistics are identical for any workers and backend. A
-generation plays with the filter of the statistics before it (ARS V2's rule); generation 0 plays
-with the identity.
+The statistics are count, mean and M2 (the sum of squared deviations), float64, and they are
+merged, never summed raw: a sum of squares of 1e8 +- 1 loses the 1 (and one of 1e200 overflows).
+While a worker plays, each episode adds up its observations' deviations from its own first
+observation (a shift that keeps them small); an individual's episodes are merged into its
+`Moments` in episode order, the session merges the individuals in population order, and then
+the generation into the running statistics, each time with Chan et al.'s pairwise update
+(`merged`). Every merge is of whole groups in a fixed order, so the statistics are the same bits
+for any workers, chunking and backend. Equal means merge to exactly that mean, so a constant
+coordinate keeps M2 = 0 at any magnitude; a coordinate whose spread exceeds about 1e154 has an
+M2 beyond float64: it becomes inf, and the coordinate is filtered to 0, as a constant one is.
+A generation plays with the filter of the statistics before it (ARS V2's rule); generation 0
+plays with the identity.
 
 >>> stats = ObsStats.empty(2)
->>> stats.add(np.array([4]), np.array([[4.0, 8.0]]), np.array([[6.0, 20.0]]))
+>>> stats.add(Moments(np.array([4]), np.array([[1.0, 2.0]]), np.array([[2.0, 4.0]])))
 >>> stats.mean.tolist(), stats.m2.tolist(), stats.count
 ([1.0, 2.0], [2.0, 4.0], 4)
 """
@@ -30,8 +37,52 @@ MIN_STD = 1e-7
 
 
 @dataclass(frozen=True)
+class Moments:
+    """Groups of observations: counts `(...,)`, means and M2s `(..., d)`, float64.
+
+    A group of no observation has count 0, and its mean and M2 are 0.
+    """
+
+    count: np.ndarray
+    mean: np.ndarray
+    m2: np.ndarray
+
+    def __getitem__(self, rows: slice | int | np.ndarray) -> "Moments":
+        """Some of the groups (the leading axis)."""
+        return Moments(self.count[rows], self.mean[rows], self.m2[rows])
+
+
+def merged(a: Moments, b: Moments) -> Moments:
+    """Each group of `a` with the same group of `b`: Chan et al.'s pairwise update.
+
+    n = n_a + n_b, delta = mean_b - mean_a, mean = mean_a + delta n_b / n,
+    M2 = M2_a + M2_b + delta^2 n_a n_b / n; where one side is empty, the other exactly.
+
+    >>> one = Moments(np.array([2]), np.array([[1.0]]), np.array([[2.0]]))  # 0 and 2
+    >>> two = Moments(np.array([1]), np.array([[4.0]]), np.array([[0.0]]))  # 4
+    >>> both = merged(one, two)
+    >>> both.count.tolist(), both.mean.tolist(), both.m2.tolist()
+    ([3], [[2.0]], [[8.0]])
+    """
+    n = a.count + b.count
+    na, nb = a.count[..., None], b.count[..., None]
+    total = np.maximum(n, 1)[..., None]
+    with np.errstate(over="ignore", invalid="ignore"):  # a spread beyond float64: M2 = inf
+        delta = b.mean - a.mean
+        mean = a.mean + delta * (nb / total)
+        m2 = a.m2 + b.m2 + delta * delta * (na * nb / total)
+    mean = np.where(na == 0, b.mean, np.where(nb == 0, a.mean, mean))
+    m2 = np.where(na == 0, b.m2, np.where(nb == 0, a.m2, m2))
+    return Moments(n, mean, m2)
+
+
+@dataclass(frozen=True)
 class ObsFilter:
-    """`(obs - mean) / std`, then clipped to +-`clip` (0: not clipped)."""
+    """`(obs - mean) / std`, then clipped to +-`clip` (0: not clipped).
+
+    Computed in the dtype of `mean` and `std`: float64 (`ObsStats.filter`), or float32 for the
+    filter of a champion saved before evolve kept it in float64, which plays as it was evolved.
+    """
 
     mean: np.ndarray
     std: np.ndarray
@@ -40,7 +91,7 @@ class ObsFilter:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """The filtered observations (float32, a new array)."""
-        z = (obs - self.mean) / self.std
+        z = (obs.astype(self.mean.dtype, copy=False) - self.mean) / self.std
         if self.clip > 0:
             np.clip(z, -self.clip, self.clip, out=z)
         return z.astype(np.float32, copy=False)
@@ -54,19 +105,24 @@ class ObsFilter:
         """The filter saved with a champion; `invariants.BadState` naming a missing or bad array.
 
         The mean must be finite, the std > 0 (an infinite std filters its coordinate to 0), each
-        `obs_dim` float32 values, and the clip a number >= 0.
+        `obs_dim` values of one dtype, float64 or float32 (saved before evolve kept the filter in
+        float64), and the clip a number >= 0.
         """
         missing = [key for key in cls.KEYS if key not in arrays]
         if missing:
             raise invariants.BadState(f"{missing[0]} is missing")
-        shape = (obs_dim,)
+        dtype = arrays["obs_mean"].dtype
         for key in ("obs_mean", "obs_std"):
-            if arrays[key].dtype != np.float32:
-                raise invariants.BadState(f"{key} holds {arrays[key].dtype} values, not float32")
+            if arrays[key].dtype != dtype or dtype not in (np.float32, np.float64):
+                raise invariants.BadState(
+                    f"{key} holds {arrays[key].dtype} values, where obs_mean and obs_std hold "
+                    "float64 (or float32) values both"
+                )
+        shape = (obs_dim,)
         mean = invariants.real_array("obs_mean", arrays["obs_mean"], shape)
         std = invariants.real_array("obs_std", arrays["obs_std"], shape, above=0.0, finite=False)
         clip = invariants.real_array("obs_clip", arrays["obs_clip"], (), low=0.0)
-        return cls(mean.astype(np.float32), std.astype(np.float32), float(clip))
+        return cls(mean.astype(dtype), std.astype(dtype), float(clip))
 
 
 @dataclass
@@ -87,29 +143,21 @@ class ObsStats:
         """The sample variance, M2 / (count - 1) (0 before two observations)."""
         return self.m2 / (self.count - 1) if self.count > 1 else np.zeros_like(self.m2)
 
-    def add(self, counts: np.ndarray, sums: np.ndarray, squares: np.ndarray) -> None:
-        """Merge per-individual sums `(P,)`, `(P, d)`, `(P, d)`, summed in row order."""
-        n = int(counts.sum())
-        if n == 0:
-            return
-        total = sums.sum(axis=0)
-        batch_mean = total / n
-        batch_m2 = np.maximum(squares.sum(axis=0) - total * batch_mean, 0.0)
-        before = self.count
-        self.count = before + n
-        delta = batch_mean - self.mean
-        self.mean = self.mean + delta * (n / self.count)
-        self.m2 = self.m2 + batch_m2 + delta * delta * (before * n / self.count)
+    def add(self, moments: Moments) -> None:
+        """Merge the moments of a generation's individuals `(P,)`, `(P, d)`, in row order."""
+        generation = moments[0]
+        for row in range(1, len(moments.count)):
+            generation = merged(generation, moments[row])
+        total = merged(Moments(np.array(self.count), self.mean, self.m2), generation)
+        self.count, self.mean, self.m2 = int(total.count), total.mean, total.m2
 
     def filter(self, clip: float) -> ObsFilter:
-        """The filter of these statistics (the identity before two observations)."""
+        """The float64 filter of these statistics (the identity before two observations)."""
         if self.count < 2:
-            return ObsFilter(
-                np.zeros_like(self.mean, np.float32), np.ones_like(self.mean, np.float32), clip
-            )
+            return ObsFilter(np.zeros_like(self.mean), np.ones_like(self.mean), clip)
         std = np.sqrt(self.variance)
         std[std < MIN_STD] = np.inf
-        return ObsFilter(self.mean.astype(np.float32), std.astype(np.float32), clip)
+        return ObsFilter(self.mean.copy(), std, clip)
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """The statistics as checkpoint arrays."""
@@ -119,11 +167,11 @@ class ObsStats:
     def from_arrays(cls, arrays: Mapping[str, np.ndarray], obs_dim: int) -> "ObsStats":
         """Statistics saved by `to_arrays`; `invariants.BadState` naming an array that is not.
 
-        The count must be one integer >= 0, the mean finite and M2 finite and >= 0, each
-        `obs_dim` values.
+        The count must be one integer >= 0, the mean finite and M2 >= 0 (inf where a spread is
+        beyond float64, never NaN), each `obs_dim` values.
         """
         return cls(
             invariants.count_array("count", arrays["count"]),
             invariants.real_array("mean", arrays["mean"], (obs_dim,)),
-            invariants.real_array("m2", arrays["m2"], (obs_dim,), low=0.0),
+            invariants.real_array("m2", arrays["m2"], (obs_dim,), low=0.0, finite=False),
         )

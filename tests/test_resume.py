@@ -256,6 +256,7 @@ def test_progress_round_trip_through_a_checkpoint(tmp_path):
         seconds=0.5,
         champion={"params": np.ones(rep.n_params, dtype=np.float32), **stats.filter(0).to_arrays()},
         champion_fitness=3.0,
+        champion_generation=0,
         obs_stats=stats,
     )
     checkpoint.save(tmp_path, progress, a, keep=3, config={}, verdicts=checkpoint.Verdicts())

@@ -324,12 +324,50 @@ def test_state_no_run_makes_is_named_and_skipped(tmp_path, straight_state_runs, 
     assert outcome(run.path) == straight_state_runs[kind]
 
 
-def test_a_resume_never_copies_a_broken_champion_over_the_good_one(tmp_path, caplog):
+def with_junk_array(path):
+    arrays, header = store.load(path, "checkpoint")
+    header.pop("sha256", None)
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays, **{"champion.junk": np.zeros(3)})
+    path.write_bytes(signed(header, buffer.getvalue()))
+
+
+BROKEN_CHAMPIONS = {  # (damage, what the warning says)
+    "inf parameters": (
+        with_array("champion.params", first_set(np.inf)),
+        "champion: params holds inf: must be finite",
+    ),
+    "an infinite fitness": (
+        lambda p: rewrite_header(p, lambda h: h.update(champion_fitness=np.inf)),
+        "champion_fitness = inf: must be a finite number or null",
+    ),
+    "an infinite held-out return": (
+        lambda p: rewrite_header(p, lambda h: h.update(champion_eval_return=-np.inf)),
+        "champion_eval_return = -inf: must be a finite number, NaN",
+    ),
+    "a generation not run yet": (
+        lambda p: rewrite_header(p, lambda h: h.update(champion_generation=99)),
+        "champion: champion_generation = 99: must be one of the 4 generations run",
+    ),
+    "no generation": (
+        lambda p: rewrite_header(p, lambda h: h.update(champion_generation=-1)),
+        "champion: champion_generation = -1",
+    ),
+    "an array no champion has": (with_junk_array, "champion: an array junk that no champion has"),
+}
+
+
+@pytest.mark.parametrize("damage", sorted(BROKEN_CHAMPIONS))
+def test_a_resume_never_copies_a_broken_champion_over_the_good_one(tmp_path, caplog, damage):
+    change, says = BROKEN_CHAMPIONS[damage]
     run = evolve.run(state_config("ga", 4), name="done", directory=tmp_path)
     before = outcome(run.path)
-    rewrite_array(checkpoint.path_for(run.path, 4), "champion.params", first_set(np.inf))
+    newest = checkpoint.path_for(run.path, 4)
+    change(newest)
     evolve.resume(run)  # nothing left to run: it falls back to generation 2 and runs 2 and 3
-    assert "champion: params holds inf: must be finite" in caplog.text
+    skipped = [r.getMessage() for r in caplog.records if "skipping checkpoint" in r.getMessage()]
+    assert len(skipped) == 1 and skipped[0].startswith(f"skipping checkpoint {newest}: "), skipped
+    assert says in skipped[0]
     assert outcome(run.path) == before
     assert np.isfinite(evolve.evaluate(run, episodes=2)["mean"])
 

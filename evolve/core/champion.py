@@ -52,6 +52,8 @@ def playable(
 ) -> tuple[Any, ObsFilter | None]:
     """A champion's batch of one and the filter it plays with; `ValueError` naming the fault.
 
+    Its arrays are exactly those of the representation's champion (and of a filter): no other.
+
     Args:
         arrays: the champion's arrays, as `Representation.champion_arrays` and
             `ObsFilter.to_arrays` wrote them.
@@ -60,6 +62,10 @@ def playable(
             that many values; None for a run that does not normalise, whose champion holds none.
     """
     batch = representation.from_champion(arrays)
+    known = {*representation.champion_arrays(batch, 0), *ObsFilter.KEYS}
+    unknown = sorted(set(arrays) - known)
+    if unknown:
+        raise invariants.BadState(f"an array {unknown[0]} that no champion has")
     if filter_dim is not None:
         if not any(key in arrays for key in ObsFilter.KEYS):
             raise invariants.BadState(

@@ -63,10 +63,16 @@ _FIELDS: dict[str, tuple[str, Callable[[Any], bool]]] = {
     "evaluations": ("an integer >= 0", _count(0)),
     "seconds": ("a finite number >= 0", lambda v: _number(v) and 0 <= v < math.inf),
     "eval_seconds": ("a finite number >= 0", lambda v: _number(v) and 0 <= v < math.inf),
-    "champion_fitness": ("a number or null", lambda v: v is None or (_number(v) and v == v)),
+    "champion_fitness": (
+        "a finite number or null",
+        lambda v: v is None or (_number(v) and math.isfinite(v)),
+    ),
     "champion_generation": ("an integer >= -1", _count(-1)),
     "champion_evaluated": ("true or false", lambda v: type(v) is bool),
-    "champion_eval_return": ("a number or null", lambda v: v is None or _number(v)),
+    "champion_eval_return": (
+        "a finite number, NaN (a failed evaluation) or null",
+        lambda v: v is None or (_number(v) and not math.isinf(v)),
+    ),
     "finished": ("a string", lambda v: type(v) is str),
     "algorithm": ("a string", lambda v: type(v) is str),
     "algorithm_state": ("an object", lambda v: type(v) is dict),
@@ -299,20 +305,26 @@ def _obs_stats(arrays: dict[str, np.ndarray], filter_dim: int | None) -> ObsStat
 
 def _champion(
     arrays: dict[str, np.ndarray],
-    fitness: float | None,
+    meta: dict[str, Any],
     representation: Representation[Any],
     filter_dim: int | None,
 ) -> dict[str, np.ndarray] | None:
     """The saved champion, checked as `champion.playable` checks a champion file's arrays.
 
-    A checkpoint has one exactly when it records a champion fitness.
+    A checkpoint has one exactly when it records a champion fitness, and it is of a generation
+    the checkpoint has run: what a resume writes to `champion.evolve` is a champion a run makes.
     """
+    fitness, made = meta["champion_fitness"], meta["champion_generation"]
     if fitness is None:
         if arrays:
             raise invariants.BadState("arrays saved, but champion_fitness is null")
         return None
     if not arrays:
         raise invariants.BadState(f"champion_fitness is {fitness}, but no arrays are saved")
+    if not 0 <= made < meta["generation"]:
+        raise invariants.BadState(
+            f"champion_generation = {made}: must be one of the {meta['generation']} generations run"
+        )
     champion.playable(arrays, representation, filter_dim)
     return arrays
 
@@ -345,9 +357,7 @@ def _read(
     with _part(path, "obs_stats"):
         obs_stats = _obs_stats(_prefixed(arrays, "obs_stats."), filter_dim)
     with _part(path, "champion"):
-        best = _champion(
-            _prefixed(arrays, "champion."), fitness, algorithm.representation, filter_dim
-        )
+        best = _champion(_prefixed(arrays, "champion."), meta, algorithm.representation, filter_dim)
     return Progress(
         generation=meta["generation"],
         env_steps=meta["env_steps"],

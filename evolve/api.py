@@ -26,7 +26,7 @@ from evolve.config.fields import argument
 from evolve.core import rundir
 from evolve.core.history import Row
 from evolve.core.reporters import Reporter, as_reporters
-from evolve.core.results import Run, load_run, saved_config
+from evolve.core.results import Run, load_run, saved_champion, saved_config
 from evolve.errors import ArgumentError, UsageError
 
 if TYPE_CHECKING:
@@ -225,9 +225,8 @@ def evaluate(
     """
     import numpy as np
 
-    from evolve.core import champion, seeding
+    from evolve.core import seeding
     from evolve.envs import describe, import_env_module, lockstep
-    from evolve.evaluation import Setup
     from evolve.evaluation.rollout import play
     from evolve.policies import baselines
     from evolve.policies.base import Actor
@@ -256,7 +255,7 @@ def evaluate(
         cfg, info = saved_config(run_dir)
         if env is not None and env != cfg.env.id:
             raise ArgumentError("env", env, f"run {run_dir.name} was evolved on {cfg.env.id}")
-        best = champion.load(run_dir, Setup.from_config(cfg, info))
+        best = saved_champion(run_dir, cfg, info)
         actor, obs_filter = best.actor, best.obs_filter
         max_steps = cfg.env.max_episode_steps
         label = f"champion of {run_dir.name}"

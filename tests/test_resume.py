@@ -238,7 +238,7 @@ def test_progress_round_trip_through_a_checkpoint(tmp_path):
     from evolve.core import seeding
     from evolve.policies.heads import BinaryHead
     from evolve.policies.mlp import MLPLayout
-    from evolve.policies.normalization import ObsStats
+    from evolve.policies.normalization import Moments, ObsStats
     from evolve.policies.vectors import ParameterVectors
 
     rep = ParameterVectors(MLPLayout((2, 2, 1), "tanh", BinaryHead()))
@@ -249,19 +249,20 @@ def test_progress_round_trip_through_a_checkpoint(tmp_path):
     a = ga(0)
     a.tell(np.arange(6, dtype=np.float64))
     stats = ObsStats.empty(2)
-    stats.add(np.array([3]), np.array([[3.0, 6.0]]), np.array([[5.0, 14.0]]))
+    stats.add(Moments(np.array([3]), np.array([[1.0, 2.0]]), np.array([[2.0, 2.0]])))
     progress = checkpoint.Progress(
         generation=1,
         env_steps=10,
         evaluations=5,
         seconds=0.5,
-        champion={"params": np.ones(rep.n_params, dtype=np.float32)},
+        champion={"params": np.ones(rep.n_params, dtype=np.float32), **stats.filter(0).to_arrays()},
         champion_fitness=3.0,
+        champion_generation=0,
         obs_stats=stats,
     )
     checkpoint.save(tmp_path, progress, a, keep=3, config={}, verdicts=checkpoint.Verdicts())
     b = ga(99)
-    restored = checkpoint.restore_latest(tmp_path, b, config={})
+    restored = checkpoint.restore_latest(tmp_path, b, config={}, filter_dim=2)
     assert (restored.generation, restored.env_steps, restored.champion_fitness) == (1, 10, 3.0)
     assert np.array_equal(restored.champion["params"], progress.champion["params"])
     kept = restored.obs_stats
@@ -345,8 +346,9 @@ def test_a_planted_module_env_is_never_imported_from_a_saved_run(tmp_path):
             call(run_dir)
     assert not pwned.exists()
     named = ["--env-module", "populations.R.payload"]  # the user trusts it: it runs
-    assert run_cli("evaluate", "R", "--episodes", "2", *named, cwd=tmp_path).returncode == 0
+    line = one_line_error(run_cli("evaluate", "R", "--episodes", "2", *named, cwd=tmp_path))
     assert pwned.exists()
+    assert "env.id = 'populations.R.payload:CartPole-v1', but run R was made with" in line
 
 
 def sleepy_evaluating(marker):

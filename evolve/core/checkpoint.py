@@ -13,7 +13,11 @@ depend on (`pinned`: a resume from it refuses an edited `config.toml`), and the 
 made on (`machine.record`: a resume elsewhere warns that it will not be bit-identical).
 
 A checkpoint is intact when its file verifies (`store.load`), its fields have the types and ranges
-of `_FIELDS`, its generation is its name's and its algorithm the run's. Only intact checkpoints
+of `_FIELDS`, its generation is its name's and its algorithm the run's. A resume also reads its
+values back through the invariants they keep (`evolve.invariants`): the algorithm's state (each
+algorithm's `restore` states its own), the observation statistics (present exactly when the run
+normalises) and the champion (the run's layout, finite, with a filter exactly when the run
+normalises); one that breaks them is named in a warning and skipped. Only intact checkpoints
 count toward `keep`: a broken file is never deleted, never what pushes an intact one out, and is
 named in one warning (`Verdicts`); files numbered above the one just written are not this run's
 line and are left alone (a resume has already warned about them).
@@ -23,18 +27,21 @@ import logging
 import math
 import os
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from evolve import invariants
 from evolve.algorithms.base import Algorithm
 from evolve.config.sections import show
-from evolve.core import machine, pinned, store
+from evolve.core import champion, machine, pinned, store
 from evolve.core.rundir import CHECKPOINTS
 from evolve.errors import UsageError
+from evolve.policies.base import Representation
 from evolve.policies.normalization import ObsStats
 
 log = logging.getLogger("evolve.core.checkpoint")
@@ -61,10 +68,16 @@ _FIELDS: dict[str, tuple[str, Callable[[Any], bool]]] = {
     "evaluations": ("an integer >= 0", _count(0)),
     "seconds": ("a finite number >= 0", lambda v: _number(v) and 0 <= v < math.inf),
     "eval_seconds": ("a finite number >= 0", lambda v: _number(v) and 0 <= v < math.inf),
-    "champion_fitness": ("a number or null", lambda v: v is None or (_number(v) and v == v)),
+    "champion_fitness": (
+        "a finite number or null",
+        lambda v: v is None or (_number(v) and math.isfinite(v)),
+    ),
     "champion_generation": ("an integer >= -1", _count(-1)),
     "champion_evaluated": ("true or false", lambda v: type(v) is bool),
-    "champion_eval_return": ("a number or null", lambda v: v is None or _number(v)),
+    "champion_eval_return": (
+        "a finite number, NaN (a failed evaluation) or null",
+        lambda v: v is None or (_number(v) and not math.isinf(v)),
+    ),
     "finished": ("a string", lambda v: type(v) is str),
     "algorithm": ("a string", lambda v: type(v) is str),
     "algorithm_state": ("an object", lambda v: type(v) is dict),
@@ -112,6 +125,13 @@ class Verdicts:
     def wrote(self, path: Path) -> None:
         """Note a checkpoint this session has just written (intact)."""
         self._found[path] = (self._key(path), None)
+
+    def broken(self, path: Path, problem: str) -> None:
+        """Note a checkpoint a resume found broken (and has named in a warning)."""
+        try:
+            self._found[path] = (self._key(path), problem)
+        except OSError:  # gone since it was read
+            self._found.pop(path, None)
 
     def intact(self, path: Path, algorithm: str) -> bool:
         """Whether the checkpoint at `path` is intact and `algorithm`'s (a warning if not)."""
@@ -264,13 +284,71 @@ def _check_layout(
         )
 
 
+@contextmanager
+def _part(path: Path, part: str) -> Iterator[None]:
+    """A part of a checkpoint that breaks its invariants or lacks a value: `CorruptFile`.
+
+    The message names the file, the part and the fault.
+    """
+    try:
+        yield
+    except ValueError as exc:  # invariants.BadState included: it names the value
+        raise store.CorruptFile(f"{path}: {part}: {exc}") from exc
+    except KeyError as exc:
+        raise store.CorruptFile(f"{path}: {part}: incomplete (no {exc})") from exc
+    except (TypeError, ArithmeticError, IndexError, AttributeError) as exc:
+        raise store.CorruptFile(f"{path}: {part}: malformed ({type(exc).__name__}: {exc})") from exc
+
+
+def _obs_stats(arrays: dict[str, np.ndarray], filter_dim: int | None) -> ObsStats | None:
+    """The saved statistics, which a normalising run's checkpoint has, and only its."""
+    if filter_dim is None:
+        if arrays:
+            raise invariants.BadState("saved, but the run does not normalise observations")
+        return None
+    if not arrays:
+        raise invariants.BadState("none saved, but the run normalises observations")
+    return ObsStats.from_arrays(arrays, filter_dim)
+
+
+def _champion(
+    arrays: dict[str, np.ndarray],
+    meta: dict[str, Any],
+    representation: Representation[Any],
+    filter_dim: int | None,
+) -> dict[str, np.ndarray] | None:
+    """The saved champion, checked as `champion.playable` checks a champion file's arrays.
+
+    A checkpoint has one exactly when it records a champion fitness, and it is of a generation
+    the checkpoint has run: what a resume writes to `champion.evolve` is a champion a run makes.
+    """
+    fitness, made = meta["champion_fitness"], meta["champion_generation"]
+    if fitness is None:
+        if arrays:
+            raise invariants.BadState("arrays saved, but champion_fitness is null")
+        return None
+    if not arrays:
+        raise invariants.BadState(f"champion_fitness is {fitness}, but no arrays are saved")
+    if not 0 <= made < meta["generation"]:
+        raise invariants.BadState(
+            f"champion_generation = {made}: must be one of the {meta['generation']} generations run"
+        )
+    champion.playable(arrays, representation, filter_dim)
+    return arrays
+
+
 def _read(
-    path: Path, algorithm: Algorithm, config: dict[str, Any], fresh: dict[str, np.ndarray]
+    path: Path,
+    algorithm: Algorithm,
+    config: dict[str, Any],
+    fresh: dict[str, np.ndarray],
+    filter_dim: int | None,
 ) -> Progress:
     """Restore `algorithm` from a checkpoint and return its progress.
 
-    `fresh` is the algorithm's state before any restore, the layout the arrays must fit. Raises
-    `store.CorruptFile` for a broken checkpoint, `UsageError` if `config` is not its record.
+    `fresh` is the algorithm's state before any restore, the layout the arrays must fit;
+    `filter_dim` as in `restore_latest`. Raises `store.CorruptFile` for a broken checkpoint,
+    `UsageError` if `config` is not its record.
     """
     arrays, meta = _verified(path)
     if "config" in meta:  # first: an edited run.algorithm is named as the edit it is
@@ -281,22 +359,20 @@ def _read(
         )
     state = _prefixed(arrays, "algorithm.")
     _check_layout(path, state, fresh, algorithm.fixed_state_shapes)
-    try:
-        algorithm.restore(state, meta["algorithm_state"])
-        stats = _prefixed(arrays, "obs_stats.")
-        obs_stats = ObsStats.from_arrays(stats) if stats else None
-    except (KeyError, TypeError, ValueError, ArithmeticError, IndexError, AttributeError) as exc:
-        raise store.CorruptFile(
-            f"{path}: incomplete checkpoint ({type(exc).__name__}: {exc})"
-        ) from exc
     fitness = meta["champion_fitness"]
+    with _part(path, "algorithm state"):
+        algorithm.restore(state, meta["algorithm_state"])
+    with _part(path, "obs_stats"):
+        obs_stats = _obs_stats(_prefixed(arrays, "obs_stats."), filter_dim)
+    with _part(path, "champion"):
+        best = _champion(_prefixed(arrays, "champion."), meta, algorithm.representation, filter_dim)
     return Progress(
         generation=meta["generation"],
         env_steps=meta["env_steps"],
         evaluations=meta["evaluations"],
         seconds=float(meta["seconds"]),
         eval_seconds=float(meta.get("eval_seconds", 0.0)),
-        champion=_prefixed(arrays, "champion.") or None,
+        champion=best,
         champion_fitness=-math.inf if fitness is None else float(fitness),
         champion_generation=meta["champion_generation"],
         champion_evaluated=meta["champion_evaluated"],
@@ -307,13 +383,38 @@ def _read(
     )
 
 
-def restore_latest(run_dir: Path, algorithm: Algorithm, config: dict[str, Any]) -> Progress | None:
+def recorded_config(run_dir: Path) -> tuple[dict[str, Any], Path] | None:
+    """The config record (`pinned.record`) of the run's newest checkpoint that verifies.
+
+    Returns the record and that checkpoint's path; None when the run has no checkpoint that
+    verifies, or its newest is older than the record. Broken ones are named in a warning.
+    """
+    for path in saved(run_dir):
+        try:
+            _, meta = _verified(path)
+        except store.CorruptFile as exc:
+            log.warning("skipping checkpoint %s", exc)
+            continue
+        return (meta["config"], path) if "config" in meta else None
+    return None
+
+
+def restore_latest(
+    run_dir: Path,
+    algorithm: Algorithm,
+    config: dict[str, Any],
+    filter_dim: int | None = None,
+    verdicts: Verdicts | None = None,
+) -> Progress | None:
     """Restore `algorithm` from the newest intact checkpoint and return its progress.
 
-    Broken checkpoints are named in a warning and skipped; with none intact, `UsageError`. None
-    when the run has no checkpoint at all yet (it stopped before its first was written).
+    Broken checkpoints are named in a warning and skipped, and noted in `verdicts` (the session's:
+    its pruning does not name them again); with none intact, `UsageError`. None when the run
+    has no checkpoint at all yet (it stopped before its first was written).
     `config` is what the resumed run's results depend on (`pinned.record`): a checkpoint
-    recording another is a `UsageError` naming the key.
+    recording another is a `UsageError` naming the key. `filter_dim` is the observation length
+    of a normalising run (its statistics and its champion's filter hold that many values); None
+    for a run that does not normalise, whose checkpoints hold neither.
     """
     paths = saved(run_dir)
     if not paths:
@@ -321,7 +422,9 @@ def restore_latest(run_dir: Path, algorithm: Algorithm, config: dict[str, Any]) 
     fresh, _ = algorithm.state()  # before a restore that fails half-way can change it
     for path in paths:
         try:
-            return _read(path, algorithm, config, fresh)
+            return _read(path, algorithm, config, fresh, filter_dim)
         except store.CorruptFile as exc:
             log.warning("skipping checkpoint %s", exc)
+            if verdicts is not None:
+                verdicts.broken(path, str(exc))
     raise UsageError(f"run {run_dir.name}: no intact checkpoint in {run_dir / CHECKPOINTS}")

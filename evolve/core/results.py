@@ -17,8 +17,8 @@ import numpy as np
 
 from evolve import config
 from evolve.config import Config
-from evolve.core import champion, history, rundir
-from evolve.envs import EnvInfo, check_saved_env
+from evolve.core import champion, checkpoint, history, pinned, rundir
+from evolve.envs import EnvInfo, check_saved_env, checks
 from evolve.errors import UsageError
 from evolve.evaluation import Setup
 
@@ -26,16 +26,30 @@ if TYPE_CHECKING:
     from evolve.core.session import Outcome
 
 
+def saved_champion(run_dir: Path, cfg: Config, info: EnvInfo) -> champion.Champion:
+    """The run's champion, under the config it was evolved with.
+
+    `UsageError` naming the key, as a resume does (`pinned.check`), if `cfg` (its
+    `config.toml`) differs from the record of the run's newest checkpoint in anything results
+    depend on: an edited episode limit or activation would play another policy.
+    """
+    found = checkpoint.recorded_config(run_dir)
+    if found is not None:
+        pinned.check(found[0], pinned.record(cfg), run_dir, found[1])
+    return champion.load(run_dir, Setup.from_config(cfg, info), cfg.policy.normalize_obs)
+
+
 class Policy:
     """A saved champion as a function of raw observations (greedy actions, its filter applied)."""
 
-    def __init__(self, setup: Setup, run_dir: Path) -> None:
-        self._champion = champion.load(run_dir, setup)
-        self._obs_dim = setup.info.obs_dim
+    def __init__(self, best: champion.Champion, info: EnvInfo) -> None:
+        self._champion = best
+        self._obs_dim = info.obs_dim
+        self._dtype = checks.observation_dtype(info.observation_space)  # as training casts them
 
     def __call__(self, observation: Any) -> Any:
         """The action for one observation `(obs_dim,)`, or actions for a batch `(n, obs_dim)`."""
-        obs = np.asarray(observation, dtype=np.float32)
+        obs = np.asarray(observation, dtype=self._dtype)
         if obs.shape[-1:] != (self._obs_dim,) or obs.ndim > 2:
             raise ValueError(
                 f"expected observations shaped ({self._obs_dim},) or (n, {self._obs_dim})"
@@ -72,7 +86,7 @@ class Run:
 
     def champion(self) -> Policy:
         """The best individual so far, as a policy callable on observations."""
-        return Policy(Setup.from_config(self.config, self.env), self.path)
+        return Policy(saved_champion(self.path, self.config, self.env), self.env)
 
 
 def read_history(run_dir: Path) -> dict[str, np.ndarray]:

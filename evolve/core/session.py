@@ -30,6 +30,7 @@ from evolve.algorithms.base import Algorithm
 from evolve.algorithms.shaping import ranking
 from evolve.config import Config
 from evolve.core import checkpoint, history, machine, pinned, rundir, seeding, store
+from evolve.core.champion import playable
 from evolve.core.checkpoint import Progress
 from evolve.core.history import CsvAppender, HistoryWriter, Row, statistics
 from evolve.core.reporters import Reporter
@@ -148,6 +149,8 @@ class Session:
         self.evaluator = evaluator
         self.representation = evaluator.setup.representation
         self.obs_dim = evaluator.setup.info.obs_dim
+        #: the observation length of the statistics and the champion's filter; None: no filter
+        self.filter_dim = self.obs_dim if config.policy.normalize_obs else None
         self.reporters = tuple(reporters)
         self.stop = stop
         cls = ALGORITHMS[config.run.algorithm]
@@ -158,6 +161,7 @@ class Session:
         )
         self.pinned = pinned.record(config)  # what the results depend on, in every checkpoint
         self.verdicts = checkpoint.Verdicts()  # of the run's checkpoint files
+        self.newest_checkpoint: Path | None = None  # written or resumed from by this session
 
     def resume(self) -> None:
         """Continue from the newest intact checkpoint (the records beyond it are dropped).
@@ -165,7 +169,9 @@ class Session:
         A run with no checkpoint yet (stopped before its first) starts from generation 0, as
         `run` would have.
         """
-        restored = checkpoint.restore_latest(self.run_dir, self.algorithm, self.pinned)
+        restored = checkpoint.restore_latest(
+            self.run_dir, self.algorithm, self.pinned, self.filter_dim, self.verdicts
+        )
         if restored is None:
             log.warning(
                 "run %s has no checkpoint yet: starting from generation 0", self.run_dir.name
@@ -173,15 +179,12 @@ class Session:
         else:
             self.progress = restored
             self._warn_if_made_elsewhere(restored.made_on)
+            self.newest_checkpoint = checkpoint.path_for(self.run_dir, restored.generation)
         done, limit = self.progress.generation, self.config.run.generations
         if limit < done:
             raise UsageError(
                 f"--generations {limit}: run {self.run_dir.name} has already done {done} "
                 "generations (resume continues to a later one)"
-            )
-        if self.config.policy.normalize_obs and self.progress.obs_stats is None:
-            raise RunFailure(
-                f"run {self.run_dir.name}: its checkpoint has no observation statistics"
             )
         if self.progress.finished == GENERATION_LIMIT:
             self.progress.finished = ""  # the limit may have been raised: the loop re-checks it
@@ -220,12 +223,12 @@ class Session:
         run = self.config.run
         seeds = seeding.heldout_episode_seeds(run.seed, generation, run.eval_episodes)
         size = run.eval_block or len(seeds)
-        one = self.representation.from_champion(champion)
+        one, obs_filter = playable(champion, self.representation, self.filter_dim)
         batch = one
         for _ in range(len(seeds) // size - 1):
             batch = self.representation.concat(batch, one)
         label = f"generation {generation} held-out evaluation"
-        options = PlayOptions(obs_filter=ObsFilter.from_arrays(champion, self.obs_dim))
+        options = PlayOptions(obs_filter=obs_filter)
         blocks = np.array(seeds, dtype=np.int64).reshape(-1, size)
         with self._abandonable():
             result = self.evaluator.evaluate(batch, blocks, options, label)
@@ -238,9 +241,18 @@ class Session:
         return mean
 
     def _update_champion(
-        self, generation: int, batch: Any, offset: int, fitness: np.ndarray
+        self,
+        generation: int,
+        batch: Any,
+        offset: int,
+        fitness: np.ndarray,
+        obs_filter: ObsFilter | None,
     ) -> bool:
-        """Make the best contender (rows `offset` on of the batch) the champion, if it deserves."""
+        """Make the best contender (rows `offset` on of the batch) the champion, if it deserves.
+
+        `obs_filter` is the filter the batch was evaluated with, saved with the champion so that
+        it plays as it was selected (not the statistics its own generation has since added).
+        """
         contenders = fitness[offset:]
         best = int(ranking(contenders)[0])
         p = self.progress
@@ -248,7 +260,6 @@ class Session:
         if np.isnan(contenders[best]) or (contenders[best] < p.champion_fitness and keeps_best):
             return False
         p.champion = self.representation.champion_arrays(batch, offset + best)
-        obs_filter = self.obs_filter()
         if obs_filter is not None:
             p.champion |= obs_filter.to_arrays()
         p.champion_fitness = float(contenders[best])
@@ -263,7 +274,9 @@ class Session:
         )
         return True
 
-    def _evaluate(self, generation: int) -> tuple[Any, int, Evaluation]:
+    def _evaluate(
+        self, generation: int, obs_filter: ObsFilter | None
+    ) -> tuple[Any, int, Evaluation]:
         """Ask, and evaluate the candidates (and the center) on the generation's episodes.
 
         Returns:
@@ -272,7 +285,7 @@ class Session:
             evaluation: their evaluation.
         """
         batch, asked, seeds, options = generation_inputs(
-            self.config, self.algorithm, generation, self.obs_filter()
+            self.config, self.algorithm, generation, obs_filter
         )
         reporters = self.reporters
 
@@ -293,18 +306,18 @@ class Session:
     def _generation(self, generation: int, started: float, seconds_before: float) -> Row:
         """Evaluate one generation, update the algorithm and the champion, return its row."""
         run, p, algo = self.config.run, self.progress, self.algorithm
-        batch, asked, result = self._evaluate(generation)
+        obs_filter = self.obs_filter()  # of the generations before: this one plays with it
+        batch, asked, result = self._evaluate(generation, obs_filter)
         training = result if asked == len(batch) else result.rows(0, asked)
         shift = self.config.evaluation.reward_shift
         learned = training.fitness - shift * training.lengths.mean(axis=1) if shift else None
         algo.tell(training.fitness if learned is None else learned, training)
-        if p.obs_stats is not None and training.obs_sums is not None:
-            sums = training.obs_sums
-            p.obs_stats.add(sums.count, sums.total, sums.squares)
+        if p.obs_stats is not None and training.obs_moments is not None:
+            p.obs_stats.add(training.obs_moments)
         steps_before, p.env_steps = p.env_steps, p.env_steps + result.env_steps
         p.evaluations += len(batch)
         changed = self._update_champion(
-            generation, batch, 0 if asked == len(batch) else asked, result.fitness
+            generation, batch, 0 if asked == len(batch) else asked, result.fitness, obs_filter
         )
         reached = p.champion_fitness >= self.target and not p.champion_evaluated
         periodic = (run.eval_every > 0 and (generation + 1) % run.eval_every == 0) or (
@@ -412,11 +425,22 @@ class Session:
         try:
             yield
         except OSError as exc:
-            intact = checkpoint.saved(self.run_dir)
-            kept = f"{intact[0].name} is intact" if intact else "no checkpoint was written yet"
             raise RunFailure(
-                f"cannot write {what} in {self.run_dir}: {exc.strerror or exc}; {kept}"
+                f"cannot write {what} in {self.run_dir}: {exc.strerror or exc}; {self._kept()}"
             ) from exc
+
+    def _kept(self) -> str:
+        """What a failed write leaves: the newest checkpoint this session wrote or resumed from.
+
+        The session's own record, not a listing of the run directory, which may be gone (moved
+        or deleted mid-run) while its checkpoints are intact where it went.
+        """
+        newest = self.newest_checkpoint
+        if newest is None:
+            return "no checkpoint was written yet"
+        if not self.run_dir.is_dir():
+            return f"the run directory is gone (moved or deleted?): its {newest.name} was intact"
+        return f"{newest.name} is intact"
 
     def _checkpoint(self, writers: list[CsvAppender]) -> None:
         with self._writing(
@@ -432,6 +456,7 @@ class Session:
                 self.pinned,
                 self.verdicts,
             )
+        self.newest_checkpoint = path
         log.debug("checkpoint %s", path.name)
 
     def _abandonable(self) -> AbstractContextManager[None]:

@@ -21,11 +21,10 @@ from PIL import Image, ImageDraw, ImageFont
 
 from evolve import config, envs
 from evolve.config.fields import argument
-from evolve.core import champion, rundir, seeding
-from evolve.core.results import saved_config
+from evolve.core import rundir, seeding
+from evolve.core.results import saved_champion, saved_config
 from evolve.envs import EnvInfo, checks
 from evolve.errors import ArgumentError, EnvFault, UsageError
-from evolve.evaluation import Setup
 from evolve.viz import headless
 from evolve.viz.style import write_out
 
@@ -119,7 +118,7 @@ def record(run_dir: Path, seed: int = 0, on_frame: FrameSink | None = None) -> R
     seed = argument("seed", seed, int, low=0)
     headless.prepare(config.load_file(run_dir / rundir.CONFIG_FILE).env.id)  # before the env
     cfg, info = saved_config(run_dir)
-    best = champion.load(run_dir, Setup.from_config(cfg, info))
+    best = saved_champion(run_dir, cfg, info)
     episode_seed = seeding.evaluate_episode_seeds(seed, 1)[0]
     _check_renders(info, cfg.env.max_episode_steps)
     try:

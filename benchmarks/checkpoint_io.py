@@ -43,7 +43,9 @@ def main() -> None:
     vectors = ParameterVectors(linear_layout(args.params))
     algo = GeneticAlgorithm(settings, vectors, rng)
     champion = {"params": algo.population[0].copy()}
-    progress = checkpoint.Progress(generation=1, champion=champion, champion_fitness=1.0)
+    progress = checkpoint.Progress(
+        generation=1, champion=champion, champion_fitness=1.0, champion_generation=0
+    )
     saves, loads = [], []
     with tempfile.TemporaryDirectory(dir=".") as tmp:
         run_dir = Path(tmp)

@@ -8,6 +8,7 @@ import pytest
 from helpers import setup_for
 
 from evolve import envs
+from evolve.core import machine
 from evolve.envs.dynamics import DYNAMICS, dynamics_for, powers
 from evolve.envs.lockstep import SubEnvLoop, open_lockstep, stepping
 from evolve.evaluation import Evaluator
@@ -60,7 +61,6 @@ def bits(x):
 
 
 SQUARING = {"Acrobot-v1", "Pendulum-v1"}  # the envs whose dynamics square with `powers.pow2`
-OFF_AVX512 = "AVX512F AVX512CD AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL X86_V4"
 
 
 def force_square(way):
@@ -68,7 +68,7 @@ def force_square(way):
     if way == "kernel" and set(powers.chosen().values()) != {"kernel"}:
         pytest.skip(
             f"numpy's power kernel is not the C library's pow on this CPU ({powers.chosen()}); "
-            f"the kernel way is tested with NPY_DISABLE_CPU_FEATURES='{OFF_AVX512}' (.ci/run)"
+            f"the kernel way is tested with NPY_DISABLE_CPU_FEATURES='{machine.AVX512_OFF}' (.ci/run)"
         )
     powers.use(way)
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from evolve import api, config
 from evolve.config import Config
-from evolve.core.machine import record
+from evolve.core.machine import numpy_avx512, record
 from evolve.evaluation import Evaluator, Setup
 from evolve.policies.mlp import MLPLayout
 from evolve.policies.vectors import ParameterVectors
@@ -91,8 +91,7 @@ def machine() -> str:
     The fields are `evolve.core.machine.record()`'s, the ones a checkpoint records.
     """
     made_on = record()
-    features = made_on["numpy_cpu_features"].split()
-    avx512 = "with" if any(f.startswith("AVX512") or f == "X86_V4" for f in features) else "without"
+    avx512 = "with" if numpy_avx512(made_on["numpy_cpu_features"]) else "without"
     coretype = os.environ.get("OPENBLAS_CORETYPE")
     forced = f", OPENBLAS_CORETYPE={coretype}" if coretype else ""
     return (

@@ -64,6 +64,23 @@ def numpy_cpu_features() -> str:
     return " ".join(f for f in __cpu_dispatch__ if __cpu_features__.get(f))
 
 
+AVX512_OFF = (
+    "AVX512F AVX512CD AVX512_KNL AVX512_KNM AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL "
+    "AVX512_SPR X86_V4"
+)
+"""`NPY_DISABLE_CPU_FEATURES` that switches numpy's AVX-512 kernels off (numpy 2.0 to 2.4 names)."""
+
+
+def numpy_avx512(features: str | None = None) -> bool:
+    """Whether numpy runs AVX-512 kernels here (or on a machine whose `numpy_cpu_features` these are).
+
+    >>> numpy_avx512("X86_V3 X86_V4 AVX512_ICL"), numpy_avx512("SSE42 AVX2 FMA3")
+    (True, False)
+    """
+    found = (numpy_cpu_features() if features is None else features).split()
+    return any(f.startswith("AVX512") or f == "X86_V4" for f in found)
+
+
 def blas() -> str:
     """The BLAS numpy calls, its version and the CPU kernels it picked ("openblas 0.3.31 Haswell")."""
     import numpy  # noqa: F401  (loads the BLAS that threadpoolctl then finds)

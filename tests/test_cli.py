@@ -52,8 +52,13 @@ def test_run_then_evaluate(tmp_path):
     evaluated = run_cli("evaluate", "tiny", "--episodes", "5", "--json", cwd=tmp_path)
     assert evaluated.returncode == 0, evaluated.stderr
     report = json.loads(evaluated.stdout)
-    assert {"mean", "std", "min", "max", "episodes", "solved"} <= set(report)
+    assert {"mean", "std", "min", "max", "episodes", "solved", "seed"} <= set(report)
     assert report["episodes"] == 5
+
+    printed = result.stdout.split()[-1]  # the run's last line ends with its directory
+    assert printed == "populations/tiny"
+    by_path = run_cli("evaluate", printed, "--episodes", "5", "--json", cwd=tmp_path)
+    assert json.loads(by_path.stdout) == report, by_path.stderr
 
 
 def test_evaluate_basic_policy():

@@ -10,6 +10,7 @@ from pathlib import Path
 from evolve import api
 from evolve.cli.parser import RUN_FLAGS, algorithm_flags
 from evolve.config import Config, Sources, load_source
+from evolve.core import rundir
 from evolve.core.reporters import ProgressLine, Reporter
 from evolve.core.results import Run, list_runs
 from evolve.core.signals import GracefulStop
@@ -89,7 +90,7 @@ def resume(args: argparse.Namespace) -> int:
     trust_env_module(args)
     with GracefulStop() as stop:
         done = api.resume(
-            Path(args.dir) / args.name,
+            rundir.find(Path(args.dir), args.name),
             generations=args.generations,
             workers=args.workers,
             backend=args.backend,
@@ -105,7 +106,7 @@ def evaluate(args: argparse.Namespace) -> int:
     trust_env_module(args)
     if (args.name is None) == (args.policy is None):
         raise UsageError("evaluate takes a run NAME or --policy NAME (one of them)")
-    target = None if args.name is None else Path(args.dir) / args.name
+    target = None if args.name is None else rundir.find(Path(args.dir), args.name)
     result = api.evaluate(
         target, policy=args.policy, env=args.env, episodes=args.episodes, seed=args.seed
     )

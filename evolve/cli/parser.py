@@ -115,7 +115,7 @@ def _other_parsers(commands: argparse._SubParsersAction[Any]) -> None:
     ev = commands.add_parser(
         "evaluate", help="play a run's champion (or a baseline) on fresh episodes"
     )
-    ev.add_argument("name", nargs="?", help="run name")
+    ev.add_argument("name", nargs="?", help="run name, or the path of its directory")
     ev.add_argument("--policy", help="a named baseline policy instead of a run (basic)")
     ev.add_argument("--env", help="env id (default: the run's env)")
     ev.add_argument("--episodes", type=int, default=100)
@@ -125,7 +125,7 @@ def _other_parsers(commands: argparse._SubParsersAction[Any]) -> None:
     ev.add_argument("--dir", default="populations", help="populations directory")
 
     resume = commands.add_parser("resume", help="continue a saved run from its newest checkpoint")
-    resume.add_argument("name", help="run name")
+    resume.add_argument("name", help="run name, or the path of its directory")
     resume.add_argument("--generations", type=int, help="continue until generation TOTAL")
     resume.add_argument("--workers", type=int)
     resume.add_argument("--backend", choices=BACKENDS)
@@ -163,7 +163,7 @@ def _plot_parsers(commands: argparse._SubParsersAction[Any]) -> None:
         "runs overlaid; or, with --aggregate, the mean across seeds. Works on runs in progress. "
         "An algorithm may draw figures of its own for one of its runs (e.g. NEAT's --species).",
     )
-    plot.add_argument("names", nargs="+", metavar="NAME", help="run names")
+    plot.add_argument("names", nargs="+", metavar="NAME", help="run names, or the paths of their directories")
     plot.add_argument(
         "--x",
         choices=("generation", "env_steps", "seconds"),
@@ -192,7 +192,7 @@ def _plot_parsers(commands: argparse._SubParsersAction[Any]) -> None:
         help="the champion playing one episode, as an animated GIF",
         description="Render the champion's greedy play of one episode headless to a GIF.",
     )
-    rep.add_argument("name", metavar="NAME", help="run name")
+    rep.add_argument("name", metavar="NAME", help="run name, or the path of its directory")
     rep.add_argument("--out", metavar="FILE.gif", help="output GIF (default: plots/NAME.gif)")
     rep.add_argument(
         "--seed", type=int, default=0, metavar="N", help="episode seed, as for evaluate (default 0)"

@@ -32,8 +32,9 @@ def plot(args: argparse.Namespace) -> int:
     own = _algorithm_plot(args)
     if own is not None:
         return _own_plot(args, *own)
-    out = style.check_out(args.out or plotting.default_out(args.names, args.aggregate))
     run_dirs = [rundir.find(Path(args.dir), name) for name in args.names]
+    names = [run_dir.name for run_dir in run_dirs]
+    out = style.check_out(args.out or plotting.default_out(names, args.aggregate))
     fig = plotting.figure(run_dirs, x=args.x or "generation", aggregate=args.aggregate)
     style.save(fig, out)
     print(f"wrote {out}")
@@ -52,9 +53,9 @@ def _own_plot(args: argparse.Namespace, algorithm: str, figure: Plot) -> int:
             raise UsageError(
                 f"{flag} draws one {algorithm} run; {other} is for fitness curves only"
             )
-    name = args.names[0]
+    run_dir = rundir.find(Path(args.dir), args.names[0])
+    name = run_dir.name
     out = style.check_out(args.out or Path("plots") / f"{name}-{figure.flag}.png")
-    run_dir = rundir.find(Path(args.dir), name)
     ran = load_file(run_dir / rundir.CONFIG_FILE).run.algorithm
     if ran != algorithm:
         raise UsageError(f"run {name} is a {ran} run: {flag} draws {algorithm} runs only")
@@ -70,11 +71,11 @@ def replay(args: argparse.Namespace) -> int:
 
     trust_env_module(args)
 
-    out = Path(args.out) if args.out else Path("plots") / f"{args.name}.gif"
     run_dir = rundir.find(Path(args.dir), args.name)
+    out = Path(args.out) if args.out else Path("plots") / f"{run_dir.name}.gif"
     episode = replays.replay_gif(run_dir, out, seed=args.seed, fps=args.fps)
     print(
-        f"wrote {out}: {episode.env_id}, champion of {args.name}, return "
+        f"wrote {out}: {episode.env_id}, champion of {run_dir.name}, return "
         f"{episode.episode_return:.2f} in {episode.steps} steps ({episode.ending}), "
         f"{episode.frames} frames"
     )

@@ -75,8 +75,18 @@ def create(parent: Path, name: str | None, default: str) -> Path:
 
 
 def find(parent: Path, name: str) -> Path:
-    """An existing run directory, or a `UsageError` naming what is missing."""
-    path = parent / name
+    """An existing run directory, or a `UsageError` naming what is missing.
+
+    `name` is a run's name in `parent`, or a path to its directory (it holds a `/`), such as
+    the `populations/NAME` that `evolve run` prints.
+
+    >>> find(Path("populations"), "populations/x-ga-s0")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    evolve.errors.UsageError: no run 'x-ga-s0' in populations (no populations/x-ga-s0/config.toml)
+    """
+    path = Path(name) if "/" in name else parent / name
+    parent, name = path.parent, path.name
     if not (path / CONFIG_FILE).is_file():
         raise UsageError(f"no run {name!r} in {parent} (no {path / CONFIG_FILE})")
     return path

@@ -27,3 +27,29 @@ def test_every_relative_link_leads_to_a_file_and_heading(page):
             headings = re.findall(r"(?m)^#+ (.*)$", file.read_text())
             slugs = {re.sub(r"[^\w\- ]", "", h).strip().lower().replace(" ", "-") for h in headings}
             assert anchor in slugs, f"{page.name}: no heading for #{anchor} in {file.name}"
+
+
+def test_the_usage_page_shows_every_flag_of_every_command():
+    from evolve.cli.parser import parser
+
+    block = (ROOT / "docs" / "usage.md").read_text().split("```")[1]
+    synopses: dict[str, str] = {}
+    command = ""
+    for line in block.strip().splitlines():
+        if line.startswith("evolve "):
+            command = line.split()[1]
+        synopses[command] = synopses.get(command, "") + line
+    commands = next(a for a in parser()._actions if a.dest == "command").choices
+    for name, command in commands.items():
+        flags = {f for a in command._actions for f in a.option_strings if f.startswith("--")}
+        shown = set(re.findall(r"--[a-z-]+", synopses[name]))
+        assert flags - {"--help"} == shown, f"docs/usage.md, evolve {name}"
+
+
+def test_the_api_page_example_runs_twice(tmp_path, monkeypatch):
+    code = re.search(r"```python\n(.*?)```", (ROOT / "docs" / "api.md").read_text(), re.S)
+    assert code is not None
+    monkeypatch.chdir(tmp_path)
+    for _ in range(2):
+        exec(compile(code.group(1), "docs/api.md", "exec"), {})
+    assert len(list((tmp_path / "populations").iterdir())) == 2

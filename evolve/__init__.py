@@ -12,7 +12,7 @@ import importlib
 
 TYPE_CHECKING = False  # typing itself is not imported: `import evolve` stays cheap
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 _EXPORTS = {
     "make_config": "evolve.api",

@@ -9,6 +9,17 @@ a disk that filled up): exit 1.
 import os
 import traceback
 
+DISTRIBUTION = "evolve-gym"  # the name on the package index; the import name is `evolve`
+
+
+def install_hint(extra: str) -> str:
+    """The command that installs one of the package's extras.
+
+    >>> install_hint("ray")
+    "pip install 'evolve-gym[ray]'"
+    """
+    return f"pip install '{DISTRIBUTION}[{extra}]'"
+
 
 class UsageError(Exception):
     """Bad usage, bad configuration or a bad/missing run: exit code 2, one line on stderr."""

@@ -7,8 +7,8 @@ whether or not they are installed here.
 import pytest
 from helpers import one_line_error, run_cli, without_modules
 
-MUJOCO = "MuJoCo is not installed: pip install 'evolve[mujoco]'"
-BOX2D = "Box2D is not installed: pip install 'evolve[box2d]'"
+MUJOCO = "MuJoCo is not installed: pip install 'evolve-gym[mujoco]'"
+BOX2D = "Box2D is not installed: pip install 'evolve-gym[box2d]'"
 
 
 @pytest.fixture(scope="module")

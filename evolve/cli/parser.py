@@ -163,7 +163,9 @@ def _plot_parsers(commands: argparse._SubParsersAction[Any]) -> None:
         "runs overlaid; or, with --aggregate, the mean across seeds. Works on runs in progress. "
         "An algorithm may draw figures of its own for one of its runs (e.g. NEAT's --species).",
     )
-    plot.add_argument("names", nargs="+", metavar="NAME", help="run names, or the paths of their directories")
+    plot.add_argument(
+        "names", nargs="+", metavar="NAME", help="run names, or the paths of their directories"
+    )
     plot.add_argument(
         "--x",
         choices=("generation", "env_steps", "seconds"),

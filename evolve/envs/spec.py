@@ -13,7 +13,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from evolve.errors import UsageError
+from evolve.errors import UsageError, install_hint
 
 HISTORY_DEPENDENT = frozenset({"gymnasium.envs.box2d.bipedal_walker:BipedalWalker"})
 """Entry points of envs whose episodes depend on what the same instance played before (the
@@ -98,7 +98,7 @@ def _missing_extra(exc: BaseException) -> UsageError | None:
             top = cause.name.split(".")[0]
             if top in EXTRAS:
                 what, extra = EXTRAS[top]
-                return UsageError(f"{what} is not installed: pip install 'evolve[{extra}]'")
+                return UsageError(f"{what} is not installed: {install_hint(extra)}")
         cause = cause.__cause__ or cause.__context__
     return None
 

@@ -20,7 +20,7 @@ from typing import Any, Protocol, TypeVar
 import numpy as np
 
 from evolve.envs import import_env_module, lockstep
-from evolve.errors import RunFailure, UsageError
+from evolve.errors import RunFailure, UsageError, install_hint
 from evolve.evaluation.chunks import chunk_bounds
 from evolve.evaluation.pool import TaskLost, WorkerPool
 from evolve.evaluation.rollout import Episodes, Seeds, Trajectory, play
@@ -233,9 +233,7 @@ class Evaluator:
             try:
                 from evolve.evaluation.ray_backend import RayPool
             except ImportError as exc:
-                raise UsageError(
-                    f"--backend ray needs Ray: pip install 'evolve[ray]' ({exc})"
-                ) from exc
+                raise UsageError(f"--backend ray needs Ray: {install_hint('ray')} ({exc})") from exc
             ray_pool = RayPool(
                 workers, _init_worker, (setup,), retries=retries, address=ray_address
             )

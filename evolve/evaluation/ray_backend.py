@@ -42,7 +42,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, TypeVar, cast
 
-from evolve.errors import RunFailure, UsageError
+from evolve.errors import RunFailure, UsageError, install_hint
 from evolve.evaluation import ray_start
 from evolve.evaluation.pool import TaskLost
 
@@ -263,7 +263,7 @@ class RayPool:
                     import ray
                 except ImportError as exc:  # imported here, once the environment is set
                     raise UsageError(
-                        f"--backend ray needs Ray: pip install 'evolve[ray]' ({exc})"
+                        f"--backend ray needs Ray: {install_hint('ray')} ({exc})"
                     ) from exc
                 self._ray = ray
                 if os.environ.get(AUTH_MODE_VAR, "").lower() == "disabled":

@@ -53,3 +53,10 @@ def test_the_api_page_example_runs_twice(tmp_path, monkeypatch):
     for _ in range(2):
         exec(compile(code.group(1), "docs/api.md", "exec"), {})
     assert len(list((tmp_path / "populations").iterdir())) == 2
+
+
+def test_the_configuration_reference_is_the_one_the_code_generates():
+    from evolve import reference
+
+    page = ROOT / "docs" / "configuration-reference.md"
+    assert page.read_text() == reference.page(), f"stale {page.name}: run {reference.COMMAND}"

@@ -30,6 +30,7 @@ _EXPORTS = {
     "Outcome": "evolve.core.session",
     "Algorithm": "evolve.algorithms.base",
     "register": "evolve.algorithms",
+    "setting": "evolve.config.fields",
     "check_algorithm": "evolve.algorithms.checker",
     "UsageError": "evolve.errors",
     "ArgumentError": "evolve.errors",
@@ -42,6 +43,7 @@ if TYPE_CHECKING:
     from evolve.algorithms.checker import check_algorithm
     from evolve.api import evaluate, make_config, plot, resume, run
     from evolve.config import Config
+    from evolve.config.fields import setting
     from evolve.core.history import Row
     from evolve.core.reporters import ProgressLine, Reporter
     from evolve.core.results import Policy, Run, load_run
@@ -83,4 +85,5 @@ __all__ = [
     "register",
     "resume",
     "run",
+    "setting",
 ]

@@ -84,7 +84,7 @@ def section(name: str, cls: type[Any]) -> str:
     lines.append("|---|---|---|---|---|")
     for field in dataclasses.fields(cls):
         default = (
-            field.default_factory()  # type: ignore[misc]
+            field.default_factory()  # type: ignore[operator]
             if field.default is dataclasses.MISSING
             else field.default
         )

@@ -25,7 +25,7 @@ the slowest in the medians):
         --first-seed 7 --seeds 8 --generations 120
 
 - `evolve`: evolve as it is: every candidate of a generation starts from the same states (common
-  random numbers, DESIGN.md's rule).
+  random numbers).
 - `evolve-pairs`: evolve with each antithetic pair on its own start (the centre on another), the
   two of a pair still on the same one. Not an evolve option: the benchmark swaps the session's
   episode seeds for these, as an experiment on the design question.

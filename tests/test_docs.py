@@ -60,3 +60,8 @@ def test_the_configuration_reference_is_the_one_the_code_generates():
 
     page = ROOT / "docs" / "configuration-reference.md"
     assert page.read_text() == reference.page(), f"stale {page.name}: run {reference.COMMAND}"
+
+
+def test_nothing_cites_a_design_file_the_repository_does_not_ship():
+    files = [*PAGES, *ROOT.glob("evolve/**/*.py"), *ROOT.glob("benchmarks/**/*.py")]
+    assert not [f.name for f in files if "DESIGN" in f.read_text()]

@@ -53,7 +53,8 @@ from evolve.viz.style import (
     new_figure,
 )
 
-# Settings that never change results (DESIGN: workers and backend may change, results must not).
+# Settings that never change results (workers and backend may change, results must not:
+# docs/determinism.md).
 NEUTRAL = {"run.seed", "evaluation.workers", "evaluation.backend", "evaluation.chunks_per_worker"}
 
 

@@ -65,3 +65,9 @@ def test_the_configuration_reference_is_the_one_the_code_generates():
 def test_nothing_cites_a_design_file_the_repository_does_not_ship():
     files = [*PAGES, *ROOT.glob("evolve/**/*.py"), *ROOT.glob("benchmarks/**/*.py")]
     assert not [f.name for f in files if "DESIGN" in f.read_text()]
+
+
+def test_every_docs_page_is_in_the_site_navigation():
+    nav = set(re.findall(r":\s*(\S+\.md)\s*$", (ROOT / "mkdocs.yml").read_text(), re.M))
+    pages = {page.name for page in (ROOT / "docs").glob("*.md")}
+    assert pages == nav, "add each docs/ page to mkdocs.yml's nav (mkdocs build --strict fails)"

@@ -50,7 +50,7 @@ def _kind(value: Any) -> Any:
 NEATSettings: Any = make_dataclass(
     "NEATSettings",
     [
-        (k, _kind(v), setting(v, doc="neat-python's key"))
+        (k, _kind(v), setting(v, doc=f"neat-python's [{neat_config.SECTION_OF[k]}] {k}"))
         for k, v in neat_config.NEAT_DEFAULTS.items()
     ]
     + [

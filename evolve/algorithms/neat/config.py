@@ -119,7 +119,8 @@ _SECTIONS: dict[str, dict[str, Any]] = {
 NEAT_DEFAULTS: dict[str, Any] = {k: v for body in _SECTIONS.values() for k, v in body.items()}
 """Our `[neat]` section: neat-python's key names, with defaults for a CartPole-style task."""
 
-_SECTION_OF = {key: name for name, body in _SECTIONS.items() for key in body}
+SECTION_OF = {key: name for name, body in _SECTIONS.items() for key in body}
+"""The section of neat-python's config file each key belongs in (`DefaultGenome`, ...)."""
 
 # What neat-python uses when a file leaves a key out (the other keys it requires).
 _NEAT_FILE_DEFAULTS: dict[str, Any] = {
@@ -440,7 +441,7 @@ def _read_ini(path: Path) -> configparser.ConfigParser:
 
 def _home(key: str) -> str | None:
     """The section a key belongs in (None: not a key neat-python reads)."""
-    return _SECTION_OF.get(key) or _OTHER_KEYS.get(key, (None,))[0]
+    return SECTION_OF.get(key) or _OTHER_KEYS.get(key, (None,))[0]
 
 
 def config_from_file(
@@ -506,9 +507,7 @@ def config_from_file(
         elif key in _NEAT_FILE_DEFAULTS:
             resolved[key] = parsed[key] = _NEAT_FILE_DEFAULTS[key]
         else:
-            raise UsageError(
-                f"{path}: [{_SECTION_OF[key]}] {key} is missing (neat-python needs it)"
-            )
+            raise UsageError(f"{path}: [{SECTION_OF[key]}] {key} is missing (neat-python needs it)")
     bad = _check(resolved)
     if bad:
         raise problem(*bad)
@@ -531,7 +530,7 @@ def section_values(config: Any) -> dict[str, Any]:
         "DefaultReproduction": config.reproduction_config,
     }
     values = {}
-    for key, section in _SECTION_OF.items():
+    for key, section in SECTION_OF.items():
         value = getattr(owners[section], key)
         if key == "initial_connection" and config.genome_config.connection_fraction is not None:
             value = f"{value} {config.genome_config.connection_fraction!r}"

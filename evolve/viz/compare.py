@@ -21,8 +21,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib import rc_context
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 from matplotlib.ticker import EngFormatter
 
 from evolve import api
@@ -31,8 +34,9 @@ from evolve.core import rundir
 from evolve.core.results import read_history
 from evolve.errors import RunFailure, UsageError
 from evolve.evaluation.pool import TaskLost, WorkerPool
-from evolve.viz.plotting import mean_std
-from evolve.viz.style import PALETTE, SIZE
+from evolve.viz.panels import CROWDED, by_family, grid
+from evolve.viz.seeds import SeedBand, SeedCurve, band
+from evolve.viz.style import FIGURE_LEGEND, STYLE, colours
 
 EVALUATIONS = 30
 """Held-out evaluations along the budget, for the curves."""
@@ -137,50 +141,168 @@ def run_all(
     return [_curve(parent, job) for job in jobs]
 
 
-def _held(curve: Curve, x: str, grid: np.ndarray) -> np.ndarray:
-    """The curve's held-out return at each grid point: the latest one measured by then.
+AXES = (
+    ("env_steps", "training env steps"),
+    ("seconds", "wall-clock seconds (with held-out evaluations)"),
+)
+"""The comparison's x axes: Curve attribute and label, one row of panels each."""
 
-    NaN before the first, and everywhere for a run that never measured one.
-    """
-    if not curve.returns.size:
-        return np.full(grid.shape, np.nan)
-    xs = getattr(curve, x)
-    index = np.searchsorted(xs, grid, side="right") - 1
-    return np.where(index >= 0, curve.returns[np.maximum(index, 0)], np.nan)
+
+def _seed_curves(group: list[Curve], x: str) -> list[SeedCurve]:
+    """The group's seeds that measured a held-out return, as step curves on `x`."""
+    return [
+        SeedCurve(getattr(c, x), c.returns, c.reached() is not None)
+        for c in group
+        if c.returns.size
+    ]
+
+
+def _draw(
+    ax: Axes, algorithm: str, colour: Any, group: list[Curve], x: str, end: float
+) -> SeedBand | None:
+    """One algorithm's median and min-max over seeds on one axes, with its marks."""
+    drawn = band(_seed_curves(group, x), end)
+    if drawn is None:
+        return None
+    tag = f"{algorithm}:{x}"
+    ax.fill_between(
+        drawn.xs,
+        drawn.low,
+        drawn.high,
+        step="post",
+        color=colour,
+        alpha=0.2,
+        linewidth=0,
+        gid=f"{tag}:band",
+    )
+    ax.plot(drawn.xs, drawn.median, color=colour, drawstyle="steps-post", gid=f"{tag}:median")
+    if drawn.stops:
+        stops = np.array(drawn.stops)
+        ax.scatter(
+            stops[:, 0],
+            stops[:, 1],
+            s=22,
+            facecolors="white",
+            edgecolors=colour,
+            zorder=4,
+            gid=f"{tag}:stops",
+        )
+    if drawn.cut:
+        ax.plot(
+            drawn.xs[-1],
+            drawn.median[-1],
+            marker="|",
+            markersize=12,
+            color=colour,
+            gid=f"{tag}:cut",
+        )
+    return drawn
+
+
+def _label(algorithm: str, group: list[Curve]) -> str:
+    """The legend's entry: the seeds behind every point, and those that never measured."""
+    measured = sum(1 for c in group if c.returns.size)
+    text = f"{algorithm} ({measured} seed{'s' * (measured != 1)}"
+    missing = len(group) - measured
+    return text + (f"; {missing} without a held-out return)" if missing else ")")
 
 
 def figure(curves: list[Curve], env_id: str, budget: int) -> Figure:
-    """Held-out return against env steps and against seconds; mean across seeds +- 1 std."""
-    fig = Figure(figsize=SIZE, layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(1, 2, sharey=True)
+    """Held-out return against env steps and seconds: the median and min-max of the seeds.
+
+    Up to `panels.CROWDED` algorithms share two panels (env steps, seconds); more get a column
+    of two per family (`panels.FAMILIES`), each drawing the others' medians in grey behind its
+    own, all on one y axis.
+    """
     algorithms = list(dict.fromkeys(c.job.algorithm for c in curves))
-    last = {
-        x: max(float(getattr(c, x).max(initial=0)) for c in curves)
-        for x in ("env_steps", "seconds")
-    }
-    for ax, x, label in (
-        (axes[0], "env_steps", "training env steps"),
-        (axes[1], "seconds", "wall-clock seconds (training and held-out evaluation)"),
-    ):
-        end = last[x] * 1.02 or 1.0  # every curve is held at its last value to the right edge
-        grid = np.linspace(0.0, end, 300)
-        for colour, algorithm in zip(PALETTE, algorithms, strict=False):
-            group = [c for c in curves if c.job.algorithm == algorithm]
-            mean, std = mean_std(np.stack([_held(c, x, grid) for c in group]))
-            ax.plot(grid, mean, color=colour, label=f"{algorithm} ({len(group)} seeds)")
-            ax.fill_between(grid, mean - std, mean + std, color=colour, alpha=0.2, linewidth=0)
-        target = curves[0].target
-        if math.isfinite(target):
-            ax.axhline(target, color="#999999", linestyle="--", label=f"target {target:g}")
-        ax.set_xlabel(label)
-        ax.set_xlim(0, end)
-        ax.grid(alpha=0.3)
-    axes[0].xaxis.set_major_formatter(EngFormatter(sep=""))  # 500k, 1M: short at any budget
-    axes[0].set_ylabel("held-out champion return (mean over seeds, ±1 std)")
-    axes[0].legend(loc="lower right")
-    fig.suptitle(f"{env_id}: evolution vs gradients on {budget:,} training env steps")
+    groups = {a: [c for c in curves if c.job.algorithm == a] for a in algorithms}
+    colour = dict(zip(algorithms, colours(len(algorithms)), strict=True))
+    crowded = len(algorithms) > CROWDED and len(by_family(algorithms)) > 1
+    families = by_family(algorithms) if crowded else {"": algorithms}
+    marks: set[str] = set()
+    with rc_context(STYLE):
+        if crowded:
+            axes = grid(len(AXES), len(families), sharex="row")
+        else:
+            axes = [[ax] for ax in grid(1, len(AXES), sharex=False)[0]]
+        for row, (x, label) in zip(axes, AXES, strict=True):
+            end = max(float(getattr(c, x).max(initial=0)) for c in curves) * 1.02 or 1.0
+            rights = []
+            for ax, (family, members) in zip(row, families.items(), strict=True):
+                others = [a for a in algorithms if a not in members] if crowded else []
+                drew, right = _panel(ax, x, members, others, groups, colour, end)
+                marks |= drew
+                rights.append(right)
+                ax.set_title(family if x == AXES[0][0] else "", fontweight="bold")
+                ax.set_xlabel(label if not crowded else label.split(" (")[0])
+            if crowded or x == AXES[0][0]:
+                row[0].set_ylabel("held-out champion return")
+            row[0].set_xlim(0, max(rights) * 1.02 or end)  # the row shares its x axis
+        fig = axes[0][0].get_figure()
+        assert isinstance(fig, Figure)
+        fig.legend(*_legend(algorithms, groups, colour, marks, curves[0].target), **FIGURE_LEGEND)
+        fig.suptitle(
+            f"{env_id}: evolution vs gradients on {budget:,} training env steps", fontweight="bold"
+        )
     return fig
+
+
+def _panel(
+    ax: Axes,
+    x: str,
+    members: list[str],
+    others: list[str],
+    groups: dict[str, list[Curve]],
+    colour: dict[str, Any],
+    end: float,
+) -> tuple[set[str], float]:
+    """One panel: the others' medians in grey, the members' bands; the marks drawn, right end."""
+    marks: set[str] = set()
+    for other in others:
+        drawn = band(_seed_curves(groups[other], x), end)
+        if drawn is not None:
+            ax.plot(drawn.xs, drawn.median, color="#bbbbbb", linewidth=1, drawstyle="steps-post")
+    right = 0.0
+    for algorithm in members:
+        drawn = _draw(ax, algorithm, colour[algorithm], groups[algorithm], x, end)
+        if drawn is not None:
+            marks |= {"stops"} if drawn.stops else set()
+            marks |= {"cut"} if drawn.cut else set()
+            right = max(right, float(drawn.xs[-1]))
+    target = next(iter(groups.values()))[0].target
+    if math.isfinite(target):
+        ax.axhline(target, color="#999999", linestyle="--", gid="target")
+    if x == "env_steps":
+        ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 500k, 1M: short at any budget
+    return marks, right
+
+
+def _legend(
+    algorithms: list[str],
+    groups: dict[str, list[Curve]],
+    colour: dict[str, Any],
+    marks: set[str],
+    target: float,
+) -> tuple[list[Any], list[str]]:
+    """Handles and labels: each algorithm, what line and band are, the marks, the target."""
+    handles: list[Any] = [
+        (Patch(color=colour[a], alpha=0.2), Line2D([], [], color=colour[a])) for a in algorithms
+    ]
+    labels = [_label(a, groups[a]) for a in algorithms]
+    handles += [Patch(visible=False), Line2D([], [], color="black"), Patch(color="grey", alpha=0.3)]
+    labels += ["", "median over seeds", "lowest to highest seed"]
+    if "stops" in marks:
+        handles.append(
+            Line2D([], [], marker="o", markerfacecolor="white", markeredgecolor="black", ls="")
+        )
+        labels.append("a seed reached the target\nand stopped (held after)")
+    if "cut" in marks:
+        handles.append(Line2D([], [], marker="|", markersize=12, color="black", linestyle=""))
+        labels.append("a seed stopped short\nof it (curve ends)")
+    if math.isfinite(target):
+        handles.append(Line2D([], [], color="#999999", linestyle="--"))
+        labels.append(f"target {target:g}")
+    return handles, labels
 
 
 def table(curves: list[Curve]) -> list[dict[str, Any]]:

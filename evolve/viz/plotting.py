@@ -1,19 +1,14 @@
 """Figures from run directories: fitness per generation, overlays of runs, and seed aggregates.
 
-A run's figure shows, per generation, the best fitness, the population mean with a +-1 std band
-and the median, the champion's held-out returns where they were measured, and the target. Several
-runs overlay their best (solid) and mean (dashed) curves, one colour per run, with a legend naming
-env, algorithm and seed. With `aggregate=True`, runs whose configurations differ only in the seed
-are drawn as one curve: the mean across seeds with a +-1 std band, over the range every run covers.
-
-Only text is read: `history.csv` through the csv module (a last line still being written is left
-out, so a run in progress plots what it has so far) and `config.toml` through
-`evolve.config.load_file`. Nothing is unpickled. Figures are built on matplotlib's Agg canvas,
-without pyplot, so they never need a display:
-
->>> from evolve.viz.plotting import figure, save  # doctest: +SKIP
->>> fig = figure(["populations/run-a", "populations/run-b"], x="env_steps")  # doctest: +SKIP
->>> save(fig, "plots/a-vs-b.svg")  # doctest: +SKIP
+A run's figure shows, per generation, the best fitness so far, the population's mean and median
+in a band from its lowest to its highest fitness (every point of it a fitness some individual
+had), the champion's held-out returns where they were measured, and the target. Several runs
+overlay their best-so-far (solid) and mean (dashed) curves, one colour per run, with a legend
+naming env, algorithm and seed; more than `panels.CROWDED` runs get a panel each, on shared axes.
+With `aggregate=True`, runs whose configurations differ only in the seed are drawn as one curve:
+the median across seeds of the best so far in a band from the lowest seed to the highest, every
+point over all the group's seeds (`evolve.viz.seeds` says how runs that stopped are counted);
+more than `panels.CROWDED` groups of several algorithm families get a panel per family.
 """
 
 import dataclasses
@@ -21,9 +16,8 @@ import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import reduce
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -40,8 +34,11 @@ from evolve.core import history, rundir
 from evolve.core.history import X_AXES
 from evolve.core.results import Run
 from evolve.errors import UsageError
+from evolve.viz.panels import CROWDED, by_family, grid
+from evolve.viz.seeds import SeedBand, SeedCurve, band
 from evolve.viz.style import (
     BEST,
+    FIGURE_LEGEND,
     HELDOUT,
     LEGEND,
     MEAN,
@@ -179,26 +176,36 @@ def _marker(n: int) -> str:
     return "o" if n <= 15 else ""
 
 
-def _single(ax: Axes, run: RunHistory, x: str) -> None:
+def best_so_far(run: RunHistory) -> np.ndarray:
+    """The best fitness of any generation up to each one (NaN until one has a valid individual).
+
+    A run's `best` column is the best of each generation; under noisy fitness it falls as well
+    as rises, and a figure that says "best" shows the best so far.
+    """
+    return np.fmax.accumulate(run.columns["best"])
+
+
+def _solved(run: RunHistory) -> bool:
+    """The run reached its (finite) target on held-out episodes, which stopped it."""
+    target = run.config.run.target
+    returns = run.columns["eval_return"]
+    if target is None or not math.isfinite(target) or np.isnan(returns).all():
+        return False
+    return bool(np.nanmax(returns) >= target)
+
+
+def _single(ax: Axes, run: RunHistory, x: str) -> tuple[list[Any], list[str]]:
     c = run.columns
-    xs, mean, std = c[x], c["mean"], c["std"]
+    xs, low, high = c[x], c["min"], c["best"]
     marker = _marker(len(run))
     band = ax.fill_between(
-        xs, mean - std, mean + std, color=MEAN, alpha=0.18, linewidth=0, gid=f"{run.name}:band"
+        xs, low, high, color=MEAN, alpha=0.15, linewidth=0, gid=f"{run.name}:band"
     )
+    if len(run) == 1:  # a band of one point has no width: show the range as a bar
+        ax.vlines(xs, low, high, color=MEAN, alpha=0.3, linewidth=10)
     (mean_line,) = ax.plot(
-        xs, mean, color=MEAN, linewidth=2, marker=marker, markersize=4, gid=f"{run.name}:mean"
+        xs, c["mean"], color=MEAN, linewidth=2, marker=marker, markersize=4, gid=f"{run.name}:mean"
     )
-    (best_line,) = ax.plot(
-        xs,
-        c["best"],
-        color=BEST,
-        linewidth=2.2,
-        marker=marker,
-        markersize=4,
-        gid=f"{run.name}:best",
-    )
-    # Drawn over the best line: once most of the population is as good, the two coincide.
     (median_line,) = ax.plot(
         xs,
         c["median"],
@@ -208,10 +215,22 @@ def _single(ax: Axes, run: RunHistory, x: str) -> None:
         marker="x" if len(run) == 1 else "",
         gid=f"{run.name}:median",
     )
-    if len(run) == 1:  # a band of one point has no width: show the std as a bar
-        ax.vlines(xs, mean - std, mean + std, color=MEAN, alpha=0.3, linewidth=10)
-    handles: list[Any] = [best_line, (band, mean_line), median_line]
-    labels = ["best fitness", "population mean ± 1 std", "population median"]
+    (best_line,) = ax.plot(
+        xs,
+        best_so_far(run),
+        color=BEST,
+        linewidth=2.2,
+        marker=marker,
+        markersize=4,
+        gid=f"{run.name}:best",
+    )
+    handles: list[Any] = [best_line, mean_line, median_line, band]
+    labels = [
+        "best fitness so far",
+        "population mean",
+        "population median",
+        "population, lowest to highest",
+    ]
     measured = ~np.isnan(c["eval_return"])
     if measured.any():
         points = ax.scatter(
@@ -227,25 +246,20 @@ def _single(ax: Axes, run: RunHistory, x: str) -> None:
         labels.append(
             f"champion's held-out return\n({run.config.run.eval_episodes} fresh episodes)"
         )
-    for line in _reference_lines(ax, [run]):
-        handles.append(line)
-        labels.append(str(line.get_label()))
-    ax.legend(handles, labels, **LEGEND)
+    return handles, labels
 
 
-def _overlay(ax: Axes, runs: Sequence[RunHistory], x: str) -> None:
-    handles: list[Any] = []
-    labels = _labels(runs)
+def _overlay(ax: Axes, runs: Sequence[RunHistory], x: str, colours_: Sequence[Any]) -> bool:
+    """Each run's best so far (solid), mean (dashed) and held-out returns; any held-out drawn."""
     any_heldout = False
-    for run, colour in zip(runs, colours(len(runs)), strict=True):
+    for run, colour in zip(runs, colours_, strict=True):
         c = run.columns
-        marker = _marker(len(run))
-        (best,) = ax.plot(
+        ax.plot(
             c[x],
-            c["best"],
+            best_so_far(run),
             color=colour,
             linewidth=2.2,
-            marker=marker,
+            marker=_marker(len(run)),
             markersize=4,
             gid=f"{run.name}:best",
         )
@@ -266,22 +280,26 @@ def _overlay(ax: Axes, runs: Sequence[RunHistory], x: str) -> None:
                 zorder=5,
                 gid=f"{run.name}:eval_return",
             )
-        handles.append(best)
+    return any_heldout
+
+
+def _overlay_legend(
+    runs: Sequence[RunHistory], colours_: Sequence[Any], heldout: bool
+) -> tuple[list[Any], list[str]]:
+    handles: list[Any] = [Line2D([], [], color=c, linewidth=2.2) for c in colours_]
+    labels = _labels(runs)
     handles.append(Patch(visible=False))
     labels.append("")
     handles.append(Line2D([], [], color="black", linewidth=2.2))
-    labels.append("best fitness")
+    labels.append("best fitness so far")
     handles.append(Line2D([], [], color="black", linewidth=1.3, linestyle="--"))
     labels.append("population mean")
-    if any_heldout:
+    if heldout:
         handles.append(
             Line2D([], [], color="grey", marker="D", markeredgecolor="black", linestyle="")
         )
         labels.append("champion's held-out return")
-    for line in _reference_lines(ax, runs):
-        handles.append(line)
-        labels.append(str(line.get_label()))
-    ax.legend(handles, labels, **LEGEND)
+    return handles, labels
 
 
 def _groups(runs: Sequence[RunHistory]) -> list[list[RunHistory]]:
@@ -291,20 +309,6 @@ def _groups(runs: Sequence[RunHistory]) -> list[list[RunHistory]]:
         key = tuple(sorted((k, v) for k, v in _flat(run.config).items() if k not in NEUTRAL))
         groups.setdefault(key, []).append(run)
     return list(groups.values())
-
-
-def mean_std(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and std over axis 0 of the numbers of each column: NaN (and no warning) for none.
-
-    >>> mean, std = mean_std(np.array([[1.0, np.nan], [3.0, np.nan]]))
-    >>> mean.tolist(), std.tolist()
-    ([2.0, nan], [1.0, nan])
-    """
-    empty = np.isnan(values).all(axis=0)
-    filled = np.where(empty, 0.0, values)  # numpy warns of a column of NaN alone
-    with np.errstate(invalid="ignore", over="ignore"):
-        mean, std = np.nanmean(filled, axis=0), np.nanstd(filled, axis=0)
-    return np.where(empty, np.nan, mean), np.where(empty, np.nan, std)
 
 
 def _seeds(seeds: Sequence[int]) -> str:
@@ -321,98 +325,145 @@ def _seeds(seeds: Sequence[int]) -> str:
     return "seeds " + ", ".join(map(str, ordered))
 
 
-def align(group: Sequence[RunHistory], x: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """The group's curves on one x grid, over the range every run covers.
+def group_bands(group: Sequence[RunHistory], x: str) -> tuple[SeedBand, SeedBand]:
+    """The group's best so far and population mean across seeds (see `evolve.viz.seeds`).
 
     Returns:
-        xs: the common x values: the generations every run has, or for `env_steps` and `seconds`
-            (which differ between runs) 200 points spanning the range every run covers; a single
-            run keeps its own x values.
-        values: `best` and `mean` as `(runs, len(xs))` arrays (linearly interpolated on xs).
+        best: the median and min-max of the seeds' best fitness so far.
+        mean: the same of the seeds' population means, at the same x.
 
     """
-    if x == "generation" or len(group) == 1:
-        gens = reduce(np.intersect1d, [run.columns["generation"] for run in group])
-        rows = [np.isin(run.columns["generation"], gens) for run in group]
-        xs = group[0].columns[x][rows[0]]
-        values = {
-            name: np.stack([run.columns[name][r] for run, r in zip(group, rows, strict=True)])
-            for name in ("best", "mean")
-        }
-        return xs, values
-    low = max(float(run.columns[x][0]) for run in group)
-    high = min(float(run.columns[x][-1]) for run in group)
-    if not high > low:
-        names = ", ".join(run.name for run in group)
-        raise UsageError(f"runs {names} share no range of {x} to aggregate over")
-    xs = np.linspace(low, high, 200)
-    values = {
-        name: np.stack([np.interp(xs, run.columns[x], run.columns[name]) for run in group])
-        for name in ("best", "mean")
-    }
-    return xs, values
+    end = max(float(run.columns[x][-1]) for run in group)
+    bands = [
+        band([SeedCurve(run.columns[x], ys(run), _solved(run)) for run in group], end)
+        for ys in (best_so_far, lambda run: run.columns["mean"])
+    ]
+    assert bands[0] is not None and bands[1] is not None  # every history has a row
+    return bands[0], bands[1]
 
 
-def _aggregate(ax: Axes, runs: Sequence[RunHistory], x: str) -> str:
-    """Draw one mean-across-seeds curve per group; returns a note on truncated ranges ('' if none)."""
-    groups = _groups(runs)
-    heads = [group[0] for group in groups]
-    base = [f"{run.env_id} · {run.algorithm}" for run in heads]
-    extras = _differences(heads) if len(set(base)) < len(base) else [""] * len(heads)
-    handles: list[Any] = []
-    labels: list[str] = []
-    truncated = False
-    xs = np.zeros(0)
-    for k, (group, colour) in enumerate(zip(groups, colours(len(groups)), strict=True)):
-        xs, values = align(group, x)
-        truncated |= any(run.columns[x][-1] > xs[-1] for run in group)
-        (best_mean, best_std), (mean_mean, _) = mean_std(values["best"]), mean_std(values["mean"])
+@dataclass(frozen=True)
+class _Drawn:
+    """What an aggregate's panels drew: its notes for the legend and the subtitle."""
+
+    stops: bool
+    cut: bool
+
+
+def _aggregate_panel(
+    ax: Axes, groups: Sequence[tuple[int, list[RunHistory], Any]], x: str, others: Sequence[Any]
+) -> _Drawn:
+    """Each group's median and min-max (gids `groupK:...`), the others' medians in grey."""
+    steps = x != "generation"  # between generations there is no value; between steps, the last
+    drawstyle = "steps-post" if steps else "default"
+    step: Literal["post"] | None = "post" if steps else None
+    for median in others:
+        ax.plot(*median, color="#bbbbbb", linewidth=1, drawstyle=drawstyle)
+    stops = cut = False
+    for k, group, colour in groups:
+        best, mean = group_bands(group, x)
         tag = f"group{k}"
-        band = ax.fill_between(
-            xs,
-            best_mean - best_std,
-            best_mean + best_std,
+        ax.fill_between(
+            best.xs,
+            best.low,
+            best.high,
+            step=step,
             color=colour,
             alpha=0.2,
             linewidth=0,
             gid=f"{tag}:band",
         )
-        (line,) = ax.plot(
-            xs,
-            best_mean,
+        ax.plot(
+            best.xs,
+            best.median,
             color=colour,
             linewidth=2.2,
-            marker=_marker(len(xs)),
-            markersize=4,
+            drawstyle=drawstyle,
             gid=f"{tag}:best",
         )
-        ax.plot(xs, mean_mean, color=colour, linewidth=1.3, linestyle="--", gid=f"{tag}:mean")
-        what = f"mean of {len(group)} run{'s' * (len(group) > 1)}"
-        handles.append((band, line))
+        ax.plot(
+            mean.xs,
+            mean.median,
+            color=colour,
+            linewidth=1.3,
+            linestyle="--",
+            drawstyle=drawstyle,
+            gid=f"{tag}:mean",
+        )
+        if best.stops:
+            stops = True
+            ax.scatter(
+                np.array(best.stops)[:, 0],
+                np.array(best.stops)[:, 1],
+                s=26,
+                facecolors="white",
+                edgecolors=colour,
+                zorder=4,
+                gid=f"{tag}:stops",
+            )
+        if best.cut:
+            cut = True
+            ax.plot(
+                best.xs[-1],
+                best.median[-1],
+                marker="|",
+                markersize=12,
+                color=colour,
+                gid=f"{tag}:cut",
+            )
+    return _Drawn(stops, cut)
+
+
+def _aggregate(
+    axes: Sequence[Axes], families: dict[str, list[int]], runs: Sequence[RunHistory], x: str
+) -> tuple[list[Any], list[str], str]:
+    """One curve per group of seeds, on one panel per family; legend handles, labels and a note."""
+    groups = _groups(runs)
+    heads = [group[0] for group in groups]
+    base = [f"{run.env_id} · {run.algorithm}" for run in heads]
+    extras = _differences(heads) if len(set(base)) < len(base) else [""] * len(heads)
+    palette = colours(len(groups))
+    medians = [group_bands(group, x)[0] for group in groups]
+    drawn = []
+    for ax, (family, members) in zip(axes, families.items(), strict=True):
+        others = [(m.xs, m.median) for k, m in enumerate(medians) if k not in members]
+        mine = [(k, groups[k], palette[k]) for k in members]
+        drawn.append(_aggregate_panel(ax, mine, x, others if len(families) > 1 else []))
+        if len(families) > 1:
+            ax.set_title(family, fontweight="bold")
+    handles: list[Any] = []
+    labels: list[str] = []
+    for k, group in enumerate(groups):
+        what = f"median of {len(group)} run{'s' * (len(group) > 1)}"
+        handles.append((Patch(color=palette[k], alpha=0.2), Line2D([], [], color=palette[k])))
         labels.append(
             f"{base[k]} · {_seeds([run.seed for run in group])}\n"
             + (f"({what}; {extras[k]})" if extras[k] else f"({what})")
         )
-    handles.append(Patch(visible=False))
-    labels.append("")
-    handles.append((Patch(color="grey", alpha=0.3), Line2D([], [], color="black", linewidth=2.2)))
-    labels.append("best fitness, mean ± 1 std\nacross seeds")
+    handles += [Patch(visible=False), Line2D([], [], color="black", linewidth=2.2)]
+    labels += ["", "best fitness so far,\nmedian across seeds"]
+    handles.append(Patch(color="grey", alpha=0.3))
+    labels.append("lowest to highest seed")
     handles.append(Line2D([], [], color="black", linewidth=1.3, linestyle="--"))
-    labels.append("population mean,\nmean across seeds")
-    for reference in _reference_lines(ax, runs):
-        handles.append(reference)
-        labels.append(str(reference.get_label()))
-    ax.legend(handles, labels, **LEGEND)
-    if not truncated:
-        return ""
+    labels.append("population mean,\nmedian across seeds")
+    if any(d.stops for d in drawn):
+        handles.append(
+            Line2D([], [], marker="o", markerfacecolor="white", markeredgecolor="black", ls="")
+        )
+        labels.append("a seed reached its target\nand stopped (held after)")
+    if not any(d.cut for d in drawn):
+        return handles, labels, ""
+    handles.append(Line2D([], [], marker="|", markersize=12, color="black", linestyle=""))
+    labels.append("a seed stopped short\nof its target (curve ends)")
     if len(groups) > 1:
-        return "each group over the range all its runs cover"
+        return handles, labels, "each curve over the range all its seeds cover"
+    stop = medians[0].xs[-1]
     end = {
-        "generation": f"generation {xs[-1]:.0f}",
-        "env_steps": f"{EngFormatter(sep='')(xs[-1])} env steps",
-        "seconds": f"{xs[-1]:.1f} s",
+        "generation": f"generation {stop:.0f}",
+        "env_steps": f"{EngFormatter(sep='')(stop)} env steps",
+        "seconds": f"{stop:.1f} s",
     }[x]
-    return f"up to {end}, the range all {len(runs)} runs cover"
+    return handles, labels, f"up to {end}, the range all {len(runs)} runs cover"
 
 
 def _common(values: Sequence[Any]) -> Any | None:
@@ -436,22 +487,92 @@ def _progress(run: RunHistory) -> str:
     )
 
 
+def _panels(histories: Sequence[RunHistory], aggregate: bool) -> dict[str, list[int]]:
+    """Panel title -> the runs (or, aggregated, the groups) it draws; one untitled when few."""
+    if aggregate:
+        groups = _groups(histories)
+        families = by_family([group[0].algorithm for group in groups])
+        if len(groups) <= CROWDED or len(families) == 1:
+            return {"": list(range(len(groups)))}
+        return {
+            family: [k for k, g in enumerate(groups) if g[0].algorithm in members]
+            for family, members in families.items()
+        }
+    if len(histories) <= CROWDED:
+        return {"": list(range(len(histories)))}
+    return {label: [k] for k, label in enumerate(_short_labels(histories))}
+
+
+def _short_labels(runs: Sequence[RunHistory]) -> list[str]:
+    """The runs' labels without the parts all share (`seed 3`: the title names env and algorithm)."""
+    labels = _labels(runs)
+    shared = set.intersection(*(set(label.split(" · ")) for label in labels))
+    return [" · ".join(p for p in label.split(" · ") if p not in shared) for label in labels]
+
+
+def _axes(panels: int) -> list[Axes]:
+    """One slide-sized axes, or panels on shared axes, up to 5 a row."""
+    if panels == 1:
+        return [new_figure()[1]]
+    columns = min(panels, 5)
+    rows = grid(-(-panels // columns), columns, sharex=True, used=panels)
+    return [ax for row in rows for ax in row][:panels]
+
+
+def _draw(
+    axes: Sequence[Axes],
+    panels: dict[str, list[int]],
+    runs: Sequence[RunHistory],
+    x: str,
+    aggregate: bool,
+) -> tuple[list[Any], list[str], str, str]:
+    """Draw the curves; legend handles and labels, the title and the subtitle."""
+    envs_shown = _common([run.env_id for run in runs])
+    if aggregate:
+        handles, labels, subtitle = _aggregate(axes, panels, runs, x)
+        n_groups = len(_groups(runs))
+        what = "best fitness so far, median across seeds" + (
+            f" ({n_groups} groups)" * (n_groups > 1)
+        )
+        return (
+            handles,
+            labels,
+            f"{envs_shown}: {what}" if envs_shown else what.capitalize(),
+            subtitle,
+        )
+    if len(runs) == 1:
+        run = runs[0]
+        handles, labels = _single(axes[0], run, x)
+        return handles, labels, f"{run.env_id} · {run.algorithm} · seed {run.seed}", _progress(run)
+    palette = colours(len(runs))
+    heldout = False
+    for ax, (title, members) in zip(axes, panels.items(), strict=True):
+        heldout |= _overlay(ax, [runs[k] for k in members], x, [palette[k] for k in members])
+        ax.set_title(title, fontsize="small")
+    handles, labels = _overlay_legend(runs, palette, heldout)
+    if len(panels) > 1:  # the panels' titles name the runs
+        handles, labels = handles[len(runs) + 1 :], labels[len(runs) + 1 :]
+    what = f"best so far and mean fitness of {len(runs)} runs"
+    return handles, labels, f"{envs_shown}: {what}" if envs_shown else what.capitalize(), ""
+
+
 def figure(
     runs: Sequence[str | os.PathLike[str] | RunHistory | Run],
     x: str = "generation",
     aggregate: bool = False,
 ) -> Figure:
-    """The fitness figure of one run, an overlay of several, or their mean across seeds.
+    """The fitness figure of one run, an overlay of several, or their median across seeds.
 
     Args:
         runs: run directories (e.g. `populations/NAME`), `evolve.Run`s, or `RunHistory`s.
         x: the x axis: `generation`, `env_steps` or `seconds` (see `X_AXES`).
-        aggregate: draw runs that differ only in seed as one curve, the mean across seeds with a
-            +-1 std band (over the range every run of a group covers).
+        aggregate: draw runs that differ only in seed as one curve: the median across seeds with
+            a band from the lowest seed to the highest (`evolve.viz.seeds`).
 
     Returns:
-        The matplotlib figure, sized for a slide. Its lines, bands and points carry gids
-        `NAME:best`, `NAME:mean`, `NAME:median`, `NAME:band`, `NAME:eval_return` (`groupK:...` when
+        The matplotlib figure, sized for a slide (taller with two rows of panels). Its lines,
+        bands and points carry gids `NAME:best` (the best so far), `NAME:mean`, `NAME:median`,
+        `NAME:band`, `NAME:eval_return` (`groupK:best`, `:mean`, `:band`, `:stops`, `:cut` when
         aggregated), `target` and `threshold`, so that code can find them.
 
     Raises:
@@ -464,38 +585,43 @@ def figure(
         raise UsageError("no runs to plot")
     histories = [_history(run) for run in runs]
     with rc_context(STYLE):
-        fig, ax = new_figure()
-        envs_shown = _common([run.env_id for run in histories])
-        if aggregate:
-            subtitle = _aggregate(ax, histories, x)
-            n_groups = len(_groups(histories))
-            what = "best fitness, mean across seeds" + (f" ({n_groups} groups)" * (n_groups > 1))
-            title = f"{envs_shown}: {what}" if envs_shown else what.capitalize()
-        elif len(histories) == 1:
-            run = histories[0]
-            _single(ax, run, x)
-            title = f"{run.env_id} · {run.algorithm} · seed {run.seed}"
-            subtitle = _progress(run)
+        panels = _panels(histories, aggregate)
+        axes = _axes(len(panels))
+        fig = axes[0].get_figure()
+        assert isinstance(fig, Figure)
+        handles, labels, title, subtitle = _draw(axes, panels, histories, x, aggregate)
+        for ax in axes:
+            references = _reference_lines(ax, histories)
+        handles += references
+        labels += [str(line.get_label()) for line in references]
+        if len(axes) == 1:
+            axes[0].legend(handles, labels, **LEGEND)
+            axes[0].set_title(subtitle, color="#444444")
+            axes[0].set_xlabel(X_AXES[x])
+            axes[0].set_ylabel(_y_label(histories))
         else:
-            _overlay(ax, histories, x)
-            subtitle = ""
-            what = f"best and mean fitness of {len(histories)} runs"
-            title = f"{envs_shown}: {what}" if envs_shown else what.capitalize()
+            fig.legend(handles, labels, **FIGURE_LEGEND)
+            fig.supxlabel(X_AXES[x])
+            fig.supylabel(_y_label(histories))
+            title += f"\n{subtitle}" * bool(subtitle)
         fig.suptitle(title, fontweight="bold")
-        ax.set_title(subtitle, color="#444444")
-        ax.set_xlabel(X_AXES[x])
-        ax.set_ylabel(_y_label(histories))
+        _x_axis(axes, histories, x)
+    return fig
+
+
+def _x_axis(axes: Sequence[Axes], runs: Sequence[RunHistory], x: str) -> None:
+    """Ticks that suit the axis; a window around a single x value."""
+    for ax in axes:
         if x == "generation":
             ax.xaxis.set_major_locator(MaxNLocator(integer=True, min_n_ticks=1))
         elif x == "env_steps":
             ax.xaxis.set_major_formatter(EngFormatter(sep=""))
         ax.margins(x=0.02)
-        values = np.concatenate([run.columns[x] for run in histories])
-        if values.min() == values.max():  # a single x value: a sensible window around it
-            centre = float(values[0])
-            half = 0.5 if x == "generation" else max(1.0, abs(centre) * 0.2)
-            ax.set_xlim(centre - half, centre + half)
-    return fig
+    values = np.concatenate([run.columns[x] for run in runs])
+    if values.min() == values.max():  # a single x value: a sensible window around it
+        centre = float(values[0])
+        half = 0.5 if x == "generation" else max(1.0, abs(centre) * 0.2)
+        axes[0].set_xlim(centre - half, centre + half)
 
 
 def default_out(names: Sequence[str], aggregate: bool = False) -> Path:

@@ -54,6 +54,13 @@ LEGEND: dict[str, Any] = {
 }
 """Legend placement: outside the axes, on the right."""
 
+FIGURE_LEGEND: dict[str, Any] = {
+    "loc": "outside right center",
+    "frameon": False,
+    "labelspacing": 0.7,
+}
+"""A legend for all the panels of a figure: on the right, outside them."""
+
 
 def colours(n: int) -> list[Any]:
     """The palette; past its 8 colours, n steps along viridis (also colour-blind safe)."""

@@ -76,8 +76,11 @@ def test_a_run_that_never_measured_a_heldout_return_keeps_the_table_and_figure()
     )
     never = comparison.Curve(comparison.Job("neat", 0, "b"), *[np.zeros(0)] * 3, 475.0)
     fig = comparison.figure([measured, never], "CartPole-v1", 200)
-    lines = {line.get_label(): line.get_ydata() for line in fig.axes[0].lines}
-    assert np.isnan(lines["neat (1 seeds)"]).all() and np.nanmax(lines["ga (1 seeds)"]) == 30.0
+    lines = {line.get_gid(): line for line in fig.axes[0].lines}
+    assert list(lines["ga:env_steps:median"].get_ydata()) == [10.0, 30.0]
+    assert not any(str(gid).startswith("neat") for gid in lines)
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert legend[:2] == ["ga (1 seed)", "neat (0 seeds; 1 without a held-out return)"]
     rows = comparison.table([measured, never])
     assert [(r["algorithm"], r["final_mean"]) for r in rows] == [("ga", 30.0), ("neat", None)]
     assert "| neat | 0/1 | - | - | - |" in comparison.format_table(rows)
@@ -135,3 +138,74 @@ def test_compare_refuses_more_seeds_than_its_limit_at_once(tmp_path):
         "evolve: error: --seeds 1000000000: at most 1000 (each seed is one run of every algorithm)"
     )
     assert not (tmp_path / "populations").exists()
+
+
+def curve(algorithm, seed, steps, returns, seconds=None):
+    return comparison.Curve(
+        comparison.Job(algorithm, seed, f"{algorithm}-s{seed}"),
+        np.array(steps, float),
+        np.array(seconds if seconds is not None else [s / 1000 for s in steps], float),
+        np.array(returns, float),
+        475.0,
+    )
+
+
+def drawn(fig, gid):
+    found = [a for ax in fig.axes for a in [*ax.lines, *ax.collections] if a.get_gid() == gid]
+    assert len(found) == 1, gid
+    return found[0]
+
+
+def test_every_point_is_the_median_and_range_of_all_seeds():
+    """Solved seeds are held (and marked where they stopped); the curve ends at the first seed
+    that stopped short of the target; the band never leaves the seeds' values."""
+    curves = [
+        curve("ga", 0, [100, 200, 300], [50, 200, 480]),  # solved at 300: held after
+        curve("ga", 1, [150, 250, 400, 600], [20, 100, 300, 400]),  # budget spent at 600
+        curve("ga", 2, [100, 300, 500], [80, 90, 490]),  # solved at 500: held
+        curve("ga", 3, [120, 220, 650, 800], [10, 30, 60, 70]),  # its budget spent later
+    ]
+    fig = comparison.figure(curves, "CartPole-v1", 600)
+    line = drawn(fig, "ga:env_steps:median")
+    xs = line.get_xdata()
+    assert xs[0] == 150 and xs[-1] == 600  # all seeds from 150; seed 1 stops short at 600
+    per_seed = np.stack([[c.returns[c.env_steps <= x][-1] for x in xs] for c in curves])
+    assert np.array_equal(line.get_ydata(), np.median(per_seed, axis=0))
+    assert per_seed[0, -1] == 480.0  # seed 0 is held at its final return
+    band = drawn(fig, "ga:env_steps:band").get_paths()[0].vertices
+    assert band[:, 1].min() >= per_seed.min() and band[:, 1].max() <= per_seed.max()
+    stops = drawn(fig, "ga:env_steps:stops").get_offsets().tolist()
+    assert stops == [[300.0, 480.0], [500.0, 490.0]]
+    assert drawn(fig, "ga:env_steps:cut").get_xdata() == [600.0]
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert legend[0] == "ga (4 seeds)"
+    assert "a seed reached the target\nand stopped (held after)" in legend
+
+
+def test_a_crowded_comparison_gets_a_column_of_panels_per_family_on_one_y_axis():
+    algorithms = ["ga", "neat", "random", "reinforce", "openai-es", "pgpe", "cma-es", "ars"]
+    curves = [
+        curve(a, s, [100, 200 + 10 * k], [10 * k, 20 * k + s])
+        for k, a in enumerate(algorithms)
+        for s in range(2)
+    ]
+    fig = comparison.figure(curves, "CartPole-v1", 200)
+    assert len(fig.axes) == 8
+    assert [ax.get_title() for ax in fig.axes[:4]] == [
+        "GA · NEAT · random",
+        "REINFORCE",
+        "OpenAI-ES · PGPE · ARS",
+        "CMA-ES",
+    ]
+    assert len({ax.get_ylim() for ax in fig.axes}) == 1
+    top = [
+        sorted(str(line.get_gid()) for line in ax.lines if str(line.get_gid()).endswith("median"))
+        for ax in fig.axes[:4]
+    ]
+    assert top == [
+        ["ga:env_steps:median", "neat:env_steps:median", "random:env_steps:median"],
+        ["reinforce:env_steps:median"],
+        ["ars:env_steps:median", "openai-es:env_steps:median", "pgpe:env_steps:median"],
+        ["cma-es:env_steps:median"],
+    ]
+    assert len(comparison.figure(curves[:8], "CartPole-v1", 200).axes) == 2  # 4 algorithms

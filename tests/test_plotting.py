@@ -1,5 +1,6 @@
 """Fitness figures: the plotted data is the history, every x axis, formats, aggregation, bad input."""
 
+import itertools
 import math
 import os
 import signal
@@ -62,9 +63,9 @@ def write_run(
 
 
 def by_gid(fig, gid):
-    ax = fig.axes[0]
-    found = [a for a in [*ax.lines, *ax.collections] if a.get_gid() == gid]
-    assert len(found) == 1, (gid, [a.get_gid() for a in [*ax.lines, *ax.collections]])
+    drawn = [a for ax in fig.axes for a in [*ax.lines, *ax.collections]]
+    found = [a for a in drawn if a.get_gid() == gid]
+    assert len(found) == 1, (gid, [a.get_gid() for a in drawn])
     return found[0]
 
 
@@ -79,18 +80,32 @@ def band_limits(collection, xs):
     return np.array(low), np.array(high)
 
 
+def step_band_limits(collection, xs):
+    """A step band's low and high on each step [xs[i], xs[i+1]): its horizontal edges there."""
+    v = collection.get_paths()[0].vertices
+    flat = [
+        (min(a[0], b[0]), max(a[0], b[0]), a[1]) for a, b in itertools.pairwise(v) if a[1] == b[1]
+    ]
+    mids = (xs[:-1] + xs[1:]) / 2
+    edges = [[y for x0, x1, y in flat if x0 < m < x1] for m in mids]
+    return np.array([min(e) for e in edges]), np.array([max(e) for e in edges])
+
+
 def test_single_run_plots_exactly_the_history(tmp_path):
     rows = history_rows(10)
+    rows[4]["best"] = 12.0  # a generation worse than the one before: the best so far stays
     run_dir = write_run(tmp_path, "a", rows)
     fig = plotting.figure([run_dir])
     xs = column(rows, "generation")
-    for name in ("best", "mean", "median"):
+    for name in ("mean", "median"):
         line = by_gid(fig, f"a:{name}")
         assert np.array_equal(line.get_xdata(), xs)
         assert np.array_equal(line.get_ydata(), column(rows, name))
+    best = by_gid(fig, "a:best").get_ydata()
+    assert np.array_equal(best, np.maximum.accumulate(column(rows, "best")))
+    assert best[4] == best[3] > 12.0
     low, high = band_limits(by_gid(fig, "a:band"), xs)
-    mean, std = column(rows, "mean"), column(rows, "std")
-    assert np.allclose(low, mean - std) and np.allclose(high, mean + std)
+    assert np.array_equal(low, column(rows, "min")) and np.array_equal(high, column(rows, "best"))
     measured = [r for r in rows if r["eval_return"] is not None]
     points = by_gid(fig, "a:eval_return").get_offsets()
     assert np.array_equal(points[:, 0], column(measured, "generation"))
@@ -99,7 +114,8 @@ def test_single_run_plots_exactly_the_history(tmp_path):
         (475.0, 475.0)
     ]
     legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
-    assert "best fitness" in legend and "target 475 (reward threshold)" in legend
+    assert "best fitness so far" in legend and "target 475 (reward threshold)" in legend
+    assert "population, lowest to highest" in legend
     assert "(7 fresh episodes)" in " ".join(legend)
     assert fig._suptitle.get_text() == "CartPole-v1 · ga · seed 0"
     assert "10 generations" in fig.axes[0].get_title()
@@ -167,37 +183,72 @@ def test_overlay_labels_that_would_clash_name_the_difference(tmp_path):
     ]
 
 
-def test_aggregate_is_the_mean_across_seeds_over_the_common_generations(tmp_path):
+def step_values(xs, ys, grid):
+    """A seed's latest value at or before each grid point."""
+    return np.array([ys[np.flatnonzero(xs <= g)[-1]] for g in grid])
+
+
+def test_aggregate_is_the_median_and_range_of_seeds_over_the_common_generations(tmp_path):
     lengths = (8, 10, 12)
     dirs = [
         write_run(tmp_path, f"s{s}", history_rows(n, seed=s), seed=s) for s, n in enumerate(lengths)
     ]
     fig = plotting.figure(dirs, aggregate=True)
-    best = np.stack([column(history_rows(n, seed=s), "best")[:8] for s, n in enumerate(lengths)])
-    mean = np.stack([column(history_rows(n, seed=s), "mean")[:8] for s, n in enumerate(lengths)])
+    rows = [history_rows(n, seed=s)[:8] for s, n in enumerate(lengths)]
+    best = np.stack([np.maximum.accumulate(column(r, "best")) for r in rows])
+    mean = np.stack([column(r, "mean") for r in rows])
     line = by_gid(fig, "group0:best")
-    assert np.array_equal(line.get_xdata(), np.arange(8))
-    assert np.allclose(line.get_ydata(), best.mean(axis=0))
-    assert np.allclose(by_gid(fig, "group0:mean").get_ydata(), mean.mean(axis=0))
+    assert np.array_equal(line.get_xdata(), np.arange(8))  # no seed stopped by its target
+    assert np.array_equal(line.get_ydata(), np.median(best, axis=0))
+    assert np.array_equal(by_gid(fig, "group0:mean").get_ydata(), np.median(mean, axis=0))
     low, high = band_limits(by_gid(fig, "group0:band"), np.arange(8))
-    assert np.allclose(low, best.mean(0) - best.std(0))
-    assert np.allclose(high, best.mean(0) + best.std(0))
+    assert np.array_equal(low, best.min(0)) and np.array_equal(high, best.max(0))
+    assert by_gid(fig, "group0:cut").get_xdata() == [7]  # seed 0 stopped short of the target
     legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
-    assert legend[0] == "CartPole-v1 · ga · seeds 0-2\n(mean of 3 runs)"
+    assert legend[0] == "CartPole-v1 · ga · seeds 0-2\n(median of 3 runs)"
+    assert "lowest to highest seed" in legend
     assert fig.axes[0].get_title() == "up to generation 7, the range all 3 runs cover"
 
 
-def test_aggregate_on_env_steps_interpolates_over_the_shared_range(tmp_path):
-    dirs = [write_run(tmp_path, f"s{s}", history_rows(6, seed=s), seed=s) for s in range(2)]
+def test_aggregate_bands_stay_within_the_seeds(tmp_path):
+    """Every point of the band is some seed's value: never past what a seed reached."""
+    dirs = []
+    for s in range(4):
+        rows = history_rows(9, seed=s)
+        for r in rows:
+            r["best"] = min(500.0, r["best"] * (1 + s))  # spread, capped at CartPole's 500
+        dirs.append(write_run(tmp_path, f"s{s}", rows, seed=s))
     fig = plotting.figure(dirs, x="env_steps", aggregate=True)
+    histories = [plotting.read_run(d) for d in dirs]
     xs = by_gid(fig, "group0:best").get_xdata()
-    runs = [history_rows(6, seed=s) for s in range(2)]
-    assert xs[0] == max(column(r, "env_steps")[0] for r in runs)
-    assert xs[-1] == min(column(r, "env_steps")[-1] for r in runs)
-    expected = np.mean(
-        [np.interp(xs, column(r, "env_steps"), column(r, "best")) for r in runs], axis=0
+    per_seed = np.stack(
+        [step_values(h.columns["env_steps"], plotting.best_so_far(h), xs) for h in histories]
     )
-    assert np.allclose(by_gid(fig, "group0:best").get_ydata(), expected)
+    low, high = step_band_limits(by_gid(fig, "group0:band"), xs)
+    assert np.array_equal(low, per_seed.min(0)[:-1]) and np.array_equal(high, per_seed.max(0)[:-1])
+    assert high.max() <= 500.0
+    assert np.array_equal(by_gid(fig, "group0:best").get_ydata(), np.median(per_seed, axis=0))
+    assert xs[0] == max(h.columns["env_steps"][0] for h in histories)  # all seeds from here
+    assert np.all(np.diff(by_gid(fig, "group0:best").get_ydata()) >= 0)  # best so far: monotone
+
+
+def test_aggregate_holds_a_seed_that_reached_its_target_and_marks_where(tmp_path):
+    short = history_rows(5, seed=0)
+    short[-1]["eval_return"] = 480.0  # it reached 475 on held-out episodes, which stopped it
+    dirs = [
+        write_run(tmp_path, "s0", short, seed=0),
+        write_run(tmp_path, "s1", history_rows(9, seed=1), seed=1),
+    ]
+    fig = plotting.figure(dirs, aggregate=True)
+    line = by_gid(fig, "group0:best")
+    assert np.array_equal(line.get_xdata(), np.arange(9))  # to the end of the seed still going
+    held = np.maximum.accumulate(column(short, "best"))[-1]
+    low, high = band_limits(by_gid(fig, "group0:band"), np.arange(5, 9))
+    assert held in low or held in high  # the stopped seed still counts, at its last value
+    assert by_gid(fig, "group0:stops").get_offsets().tolist() == [[4.0, held]]
+    assert fig.axes[0].get_title() == ""
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "a seed reached its target\nand stopped (held after)" in legend
 
 
 def test_aggregate_groups_runs_that_differ_in_more_than_seed(tmp_path):
@@ -209,11 +260,12 @@ def test_aggregate_groups_runs_that_differ_in_more_than_seed(tmp_path):
     fig = plotting.figure(dirs, aggregate=True)
     legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert legend[:2] == [
-        "CartPole-v1 · ga · seeds 0, 1\n(mean of 2 runs; sigma=0.1)",
-        "CartPole-v1 · ga · seed 0\n(mean of 1 run; sigma=0.3)",
+        "CartPole-v1 · ga · seeds 0, 1\n(median of 2 runs; sigma=0.1)",
+        "CartPole-v1 · ga · seed 0\n(median of 1 run; sigma=0.3)",
     ]
     assert np.array_equal(
-        by_gid(fig, "group1:best").get_ydata(), column(history_rows(4, seed=2), "best")
+        by_gid(fig, "group1:best").get_ydata(),
+        np.maximum.accumulate(column(history_rows(4, seed=2), "best")),
     )
 
 
@@ -237,11 +289,12 @@ def test_not_a_number_names_file_line_and_column(tmp_path):
         plotting.figure([run_dir])
 
 
-def test_all_failed_generation_leaves_a_gap(tmp_path):
+def test_all_failed_generation_leaves_a_gap_and_the_best_so_far_goes_on(tmp_path):
     rows = history_rows(4)
-    rows[2].update(best=math.nan, mean=math.nan, median=math.nan, std=math.nan)
+    rows[2].update(best=math.nan, mean=math.nan, median=math.nan, std=math.nan, min=math.nan)
     fig = plotting.figure([write_run(tmp_path, "a", rows)])
-    assert np.isnan(by_gid(fig, "a:best").get_ydata()[2])
+    assert np.isnan(by_gid(fig, "a:mean").get_ydata()[2])
+    assert by_gid(fig, "a:best").get_ydata()[2] == rows[1]["best"]
 
 
 def test_aggregate_of_a_generation_every_run_failed_is_a_gap_without_warnings(tmp_path):
@@ -253,8 +306,9 @@ def test_aggregate_of_a_generation_every_run_failed_is_a_gap_without_warnings(tm
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # numpy's "Mean of empty slice" among them
         fig = plotting.figure(dirs, aggregate=True)
-    best = by_gid(fig, "group0:best").get_ydata()
-    assert np.isnan(best[2]) and not np.isnan(best[[0, 1, 3]]).any()
+    mean = by_gid(fig, "group0:mean").get_ydata()
+    assert np.isnan(mean[2]) and not np.isnan(mean[[0, 1, 3]]).any()
+    assert not np.isnan(by_gid(fig, "group0:best").get_ydata()).any()
 
 
 def one_line_error(result):
@@ -389,3 +443,48 @@ def test_figures_get_the_mode_open_would_give_them(tmp_path):
     umask = os.umask(0o022)
     os.umask(umask)
     assert out.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_more_runs_than_one_axes_shows_get_a_panel_each_on_shared_axes(tmp_path):
+    dirs = [write_run(tmp_path, f"s{s}", history_rows(3 + s, seed=s), seed=s) for s in range(7)]
+    fig = plotting.figure(dirs, x="env_steps")
+    shown = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(shown) == 7 and [ax.get_title() for ax in shown] == [f"seed {s}" for s in range(7)]
+    assert len({ax.get_ylim() for ax in shown}) == 1 and len({ax.get_xlim() for ax in shown}) == 1
+    for s, ax in enumerate(shown):
+        assert [line.get_gid() for line in ax.lines[:2]] == [f"s{s}:best", f"s{s}:mean"]
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert legend[0] == "best fitness so far"  # the panels' titles name the runs
+
+
+def write_algorithm_run(parent, name, algorithm, seed):
+    run_dir = write_run(parent, name, history_rows(4, seed=seed), seed=seed)
+    text = (run_dir / "config.toml").read_text().replace('"ga"', f'"{algorithm}"')
+    (run_dir / "config.toml").write_text(text.replace("[ga]\nsigma = 0.1\n", ""))
+    return run_dir
+
+
+def test_an_aggregate_of_many_algorithms_gets_a_panel_per_family(tmp_path):
+    algorithms = ["ga", "neat", "random", "reinforce", "openai-es", "cma-es"]
+    dirs = [write_algorithm_run(tmp_path, f"{a}{s}", a, s) for a in algorithms for s in range(2)]
+    fig = plotting.figure(dirs, aggregate=True)
+    shown = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_title() for ax in shown] == [
+        "GA · NEAT · random",
+        "REINFORCE",
+        "OpenAI-ES · PGPE · ARS",
+        "CMA-ES",
+    ]
+    own = [
+        sorted(line.get_gid() for line in ax.lines if (line.get_gid() or "").endswith(":best"))
+        for ax in shown
+    ]
+    assert own == [
+        ["group0:best", "group1:best", "group2:best"],
+        ["group3:best"],
+        ["group4:best"],
+        ["group5:best"],
+    ]
+    assert len({ax.get_ylim() for ax in shown}) == 1
+    fewer = plotting.figure(dirs[:8], aggregate=True)  # 4 groups: one axes
+    assert len(fewer.axes) == 1

@@ -159,8 +159,9 @@ def _plot_parsers(commands: argparse._SubParsersAction[Any]) -> None:
     plot = commands.add_parser(
         "plot",
         help="fitness curves of runs, to PNG, SVG or PDF",
-        description="Best, mean (+-1 std) and median fitness per generation of one run; several "
-        "runs overlaid; or, with --aggregate, the mean across seeds. Works on runs in progress. "
+        description="Best so far, mean and median fitness per generation of one run, in the "
+        "population's range; several runs overlaid (a panel each past 4); or, with --aggregate, "
+        "the median and range across seeds. Works on runs in progress. "
         "An algorithm may draw figures of its own for one of its runs (e.g. NEAT's --species).",
     )
     plot.add_argument(
@@ -174,7 +175,8 @@ def _plot_parsers(commands: argparse._SubParsersAction[Any]) -> None:
     plot.add_argument(
         "--aggregate",
         action="store_true",
-        help="one curve (mean across seeds, +-1 std band) per group of runs differing only in seed",
+        help="one curve (median across seeds, lowest-to-highest band) per group of runs "
+        "differing only in seed",
     )
     own = plot.add_mutually_exclusive_group()
     for name, entry in ALGORITHMS.entries.items():

@@ -3,9 +3,11 @@
 Every (algorithm, seed) run gets the same `--max-env-steps` budget and a generation limit that
 never binds first; the runs are spread over worker processes (one run per worker at a time, each
 evaluating serially) and saved in the populations directory like any other run. The figure shows
-the held-out champion return against training env steps and against wall-clock seconds, the mean
-across seeds with a band of +-1 std, one colour per algorithm; a run that reached the target
-keeps its last held-out return to the end of the axis. Every run measures its champion's held-out
+the held-out champion return against training env steps and against wall-clock seconds, the
+median across seeds in a band from the lowest seed to the highest, one colour per algorithm,
+every point over all the seeds (`evolve.viz.seeds`: a run that reached the target is held at its
+last held-out return, a curve ends where a run stopped short of it), in panels per algorithm
+family when there are more than `panels.CROWDED` algorithms. Every run measures its champion's held-out
 return each time its training env steps pass another 1/EVALUATIONS of the budget (so every
 algorithm is measured equally often in env steps, whatever its generation size) and as soon as
 the champion's training fitness reaches the target (so a solved run is caught when it is solved).

@@ -179,7 +179,7 @@ def test_every_point_is_the_median_and_range_of_all_seeds():
     assert drawn(fig, "ga:env_steps:cut").get_xdata() == [600.0]
     legend = [t.get_text() for t in fig.legends[0].get_texts()]
     assert legend[0] == "ga (4 seeds)"
-    assert "a seed reached the target\nand stopped (held after)" in legend
+    assert "a seed reached its target\nand stopped (held after)" in legend
 
 
 def test_a_crowded_comparison_gets_a_column_of_panels_per_family_on_one_y_axis():

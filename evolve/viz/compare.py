@@ -37,7 +37,8 @@ from evolve.core.results import read_history
 from evolve.errors import RunFailure, UsageError
 from evolve.evaluation.pool import TaskLost, WorkerPool
 from evolve.viz.panels import CROWDED, by_family, grid
-from evolve.viz.seeds import SeedBand, SeedCurve, band
+from evolve.viz.seeds import SeedBand, SeedCurve, band, draw, draw_context
+from evolve.viz.seeds import legend as seed_legend
 from evolve.viz.style import FIGURE_LEGEND, STYLE, colours
 
 EVALUATIONS = 30
@@ -159,48 +160,6 @@ def _seed_curves(group: list[Curve], x: str) -> list[SeedCurve]:
     ]
 
 
-def _draw(
-    ax: Axes, algorithm: str, colour: Any, group: list[Curve], x: str, end: float
-) -> SeedBand | None:
-    """One algorithm's median and min-max over seeds on one axes, with its marks."""
-    drawn = band(_seed_curves(group, x), end)
-    if drawn is None:
-        return None
-    tag = f"{algorithm}:{x}"
-    ax.fill_between(
-        drawn.xs,
-        drawn.low,
-        drawn.high,
-        step="post",
-        color=colour,
-        alpha=0.2,
-        linewidth=0,
-        gid=f"{tag}:band",
-    )
-    ax.plot(drawn.xs, drawn.median, color=colour, drawstyle="steps-post", gid=f"{tag}:median")
-    if drawn.stops:
-        stops = np.array(drawn.stops)
-        ax.scatter(
-            stops[:, 0],
-            stops[:, 1],
-            s=22,
-            facecolors="white",
-            edgecolors=colour,
-            zorder=4,
-            gid=f"{tag}:stops",
-        )
-    if drawn.cut:
-        ax.plot(
-            drawn.xs[-1],
-            drawn.median[-1],
-            marker="|",
-            markersize=12,
-            color=colour,
-            gid=f"{tag}:cut",
-        )
-    return drawn
-
-
 def _label(algorithm: str, group: list[Curve]) -> str:
     """The legend's entry: the seeds behind every point, and those that never measured."""
     measured = sum(1 for c in group if c.returns.size)
@@ -221,28 +180,28 @@ def figure(curves: list[Curve], env_id: str, budget: int) -> Figure:
     colour = dict(zip(algorithms, colours(len(algorithms)), strict=True))
     crowded = len(algorithms) > CROWDED and len(by_family(algorithms)) > 1
     families = by_family(algorithms) if crowded else {"": algorithms}
-    marks: set[str] = set()
+    drawn: list[SeedBand] = []
     with rc_context(STYLE):
         if crowded:
             axes = grid(len(AXES), len(families), sharex="row")
         else:
             axes = [[ax] for ax in grid(1, len(AXES), sharex=False)[0]]
         for row, (x, label) in zip(axes, AXES, strict=True):
-            end = max(float(getattr(c, x).max(initial=0)) for c in curves) * 1.02 or 1.0
+            end = max(float(getattr(c, x).max(initial=0)) for c in curves) or 1.0
             rights = []
             for ax, (family, members) in zip(row, families.items(), strict=True):
                 others = [a for a in algorithms if a not in members] if crowded else []
-                drew, right = _panel(ax, x, members, others, groups, colour, end)
-                marks |= drew
+                bands, right = _panel(ax, x, members, others, groups, colour, end)
+                drawn += bands
                 rights.append(right)
                 ax.set_title(family if x == AXES[0][0] else "", fontweight="bold")
                 ax.set_xlabel(label if not crowded else label.split(" (")[0])
             if crowded or x == AXES[0][0]:
                 row[0].set_ylabel("held-out champion return")
-            row[0].set_xlim(0, max(rights) * 1.02 or end)  # the row shares its x axis
+            row[0].set_xlim(0, (max(rights) or end) * 1.02)  # the row shares its x axis
         fig = axes[0][0].get_figure()
         assert isinstance(fig, Figure)
-        fig.legend(*_legend(algorithms, groups, colour, marks, curves[0].target), **FIGURE_LEGEND)
+        fig.legend(*_legend(algorithms, groups, colour, drawn, curves[0].target), **FIGURE_LEGEND)
         fig.suptitle(
             f"{env_id}: evolution vs gradients on {budget:,} training env steps", fontweight="bold"
         )
@@ -257,33 +216,31 @@ def _panel(
     groups: dict[str, list[Curve]],
     colour: dict[str, Any],
     end: float,
-) -> tuple[set[str], float]:
-    """One panel: the others' medians in grey, the members' bands; the marks drawn, right end."""
-    marks: set[str] = set()
+) -> tuple[list[SeedBand], float]:
+    """One panel: the others' medians in grey, the members' bands; the bands, the right end."""
     for other in others:
-        drawn = band(_seed_curves(groups[other], x), end)
-        if drawn is not None:
-            ax.plot(drawn.xs, drawn.median, color="#bbbbbb", linewidth=1, drawstyle="steps-post")
-    right = 0.0
+        context = band(_seed_curves(groups[other], x), end)
+        if context is not None:
+            draw_context(ax, context)
+    drawn = []
     for algorithm in members:
-        drawn = _draw(ax, algorithm, colour[algorithm], groups[algorithm], x, end)
-        if drawn is not None:
-            marks |= {"stops"} if drawn.stops else set()
-            marks |= {"cut"} if drawn.cut else set()
-            right = max(right, float(drawn.xs[-1]))
+        own = band(_seed_curves(groups[algorithm], x), end)
+        if own is not None:
+            draw(ax, own, colour[algorithm], f"{algorithm}:{x}")
+            drawn.append(own)
     target = next(iter(groups.values()))[0].target
     if math.isfinite(target):
         ax.axhline(target, color="#999999", linestyle="--", gid="target")
     if x == "env_steps":
         ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 500k, 1M: short at any budget
-    return marks, right
+    return drawn, max((float(d.xs[-1]) for d in drawn), default=0.0)
 
 
 def _legend(
     algorithms: list[str],
     groups: dict[str, list[Curve]],
     colour: dict[str, Any],
-    marks: set[str],
+    drawn: list[SeedBand],
     target: float,
 ) -> tuple[list[Any], list[str]]:
     """Handles and labels: each algorithm, what line and band are, the marks, the target."""
@@ -291,16 +248,11 @@ def _legend(
         (Patch(color=colour[a], alpha=0.2), Line2D([], [], color=colour[a])) for a in algorithms
     ]
     labels = [_label(a, groups[a]) for a in algorithms]
-    handles += [Patch(visible=False), Line2D([], [], color="black"), Patch(color="grey", alpha=0.3)]
-    labels += ["", "median over seeds", "lowest to highest seed"]
-    if "stops" in marks:
-        handles.append(
-            Line2D([], [], marker="o", markerfacecolor="white", markeredgecolor="black", ls="")
-        )
-        labels.append("a seed reached the target\nand stopped (held after)")
-    if "cut" in marks:
-        handles.append(Line2D([], [], marker="|", markersize=12, color="black", linestyle=""))
-        labels.append("a seed stopped short\nof it (curve ends)")
+    handles += [Patch(visible=False), Line2D([], [], color="black")]
+    labels += ["", "median over seeds"]
+    marks = seed_legend(drawn)
+    handles += marks[0]
+    labels += marks[1]
     if math.isfinite(target):
         handles.append(Line2D([], [], color="#999999", linestyle="--"))
         labels.append(f"target {target:g}")

@@ -17,7 +17,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -35,7 +35,8 @@ from evolve.core.history import X_AXES
 from evolve.core.results import Run
 from evolve.errors import UsageError
 from evolve.viz.panels import CROWDED, by_family, grid
-from evolve.viz.seeds import SeedBand, SeedCurve, band
+from evolve.viz.seeds import SeedBand, SeedCurve, band, draw, draw_context
+from evolve.viz.seeds import legend as seed_legend
 from evolve.viz.style import (
     BEST,
     FIGURE_LEGEND,
@@ -342,76 +343,28 @@ def group_bands(group: Sequence[RunHistory], x: str) -> tuple[SeedBand, SeedBand
     return bands[0], bands[1]
 
 
-@dataclass(frozen=True)
-class _Drawn:
-    """What an aggregate's panels drew: its notes for the legend and the subtitle."""
-
-    stops: bool
-    cut: bool
-
-
 def _aggregate_panel(
-    ax: Axes, groups: Sequence[tuple[int, list[RunHistory], Any]], x: str, others: Sequence[Any]
-) -> _Drawn:
+    ax: Axes, groups: Sequence[tuple[int, list[RunHistory], Any]], x: str, others: list[SeedBand]
+) -> list[SeedBand]:
     """Each group's median and min-max (gids `groupK:...`), the others' medians in grey."""
     steps = x != "generation"  # between generations there is no value; between steps, the last
-    drawstyle = "steps-post" if steps else "default"
-    step: Literal["post"] | None = "post" if steps else None
-    for median in others:
-        ax.plot(*median, color="#bbbbbb", linewidth=1, drawstyle=drawstyle)
-    stops = cut = False
+    for other in others:
+        draw_context(ax, other, steps)
+    drawn = []
     for k, group, colour in groups:
         best, mean = group_bands(group, x)
-        tag = f"group{k}"
-        ax.fill_between(
-            best.xs,
-            best.low,
-            best.high,
-            step=step,
-            color=colour,
-            alpha=0.2,
-            linewidth=0,
-            gid=f"{tag}:band",
-        )
-        ax.plot(
-            best.xs,
-            best.median,
-            color=colour,
-            linewidth=2.2,
-            drawstyle=drawstyle,
-            gid=f"{tag}:best",
-        )
+        draw(ax, best, colour, f"group{k}", line="best", steps=steps)
         ax.plot(
             mean.xs,
             mean.median,
             color=colour,
             linewidth=1.3,
             linestyle="--",
-            drawstyle=drawstyle,
-            gid=f"{tag}:mean",
+            drawstyle="steps-post" if steps else "default",
+            gid=f"group{k}:mean",
         )
-        if best.stops:
-            stops = True
-            ax.scatter(
-                np.array(best.stops)[:, 0],
-                np.array(best.stops)[:, 1],
-                s=26,
-                facecolors="white",
-                edgecolors=colour,
-                zorder=4,
-                gid=f"{tag}:stops",
-            )
-        if best.cut:
-            cut = True
-            ax.plot(
-                best.xs[-1],
-                best.median[-1],
-                marker="|",
-                markersize=12,
-                color=colour,
-                gid=f"{tag}:cut",
-            )
-    return _Drawn(stops, cut)
+        drawn.append(best)
+    return drawn
 
 
 def _aggregate(
@@ -424,13 +377,11 @@ def _aggregate(
     extras = _differences(heads) if len(set(base)) < len(base) else [""] * len(heads)
     palette = colours(len(groups))
     medians = [group_bands(group, x)[0] for group in groups]
-    drawn = []
+    drawn: list[SeedBand] = []
     for ax, (family, members) in zip(axes, families.items(), strict=True):
-        others = [(m.xs, m.median) for k, m in enumerate(medians) if k not in members]
-        mine = [(k, groups[k], palette[k]) for k in members]
-        drawn.append(_aggregate_panel(ax, mine, x, others if len(families) > 1 else []))
-        if len(families) > 1:
-            ax.set_title(family, fontweight="bold")
+        others = [m for k, m in enumerate(medians) if k not in members and len(families) > 1]
+        drawn += _aggregate_panel(ax, [(k, groups[k], palette[k]) for k in members], x, others)
+        ax.set_title(family, fontweight="bold")
     handles: list[Any] = []
     labels: list[str] = []
     for k, group in enumerate(groups):
@@ -442,19 +393,13 @@ def _aggregate(
         )
     handles += [Patch(visible=False), Line2D([], [], color="black", linewidth=2.2)]
     labels += ["", "best fitness so far,\nmedian across seeds"]
-    handles.append(Patch(color="grey", alpha=0.3))
-    labels.append("lowest to highest seed")
     handles.append(Line2D([], [], color="black", linewidth=1.3, linestyle="--"))
     labels.append("population mean,\nmedian across seeds")
-    if any(d.stops for d in drawn):
-        handles.append(
-            Line2D([], [], marker="o", markerfacecolor="white", markeredgecolor="black", ls="")
-        )
-        labels.append("a seed reached its target\nand stopped (held after)")
+    marks = seed_legend(drawn)
+    handles += marks[0]
+    labels += marks[1]
     if not any(d.cut for d in drawn):
         return handles, labels, ""
-    handles.append(Line2D([], [], marker="|", markersize=12, color="black", linestyle=""))
-    labels.append("a seed stopped short\nof its target (curve ends)")
     if len(groups) > 1:
         return handles, labels, "each curve over the range all its seeds cover"
     stop = medians[0].xs[-1]

@@ -15,8 +15,12 @@ run for), and where it stopped is returned as a point to mark; a seed that stopp
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
 
 @dataclass(frozen=True)
@@ -86,3 +90,78 @@ def band(curves: Sequence[SeedCurve], end: float) -> SeedBand | None:
     stops = [(float(c.xs[-1]), float(c.ys[-1])) for c in curves if c.solved and c.xs[-1] < stop]
     cut = stop < max(float(c.xs[-1]) for c in curves)
     return SeedBand(xs, low, median, high, stops, len(curves), cut)
+
+
+def draw(
+    ax: Axes, drawn: SeedBand, colour: Any, gid: str, line: str = "median", steps: bool = True
+) -> None:
+    """The band, the median (gids `GID:band`, `GID:LINE`) and marks (`GID:stops`, `GID:cut`).
+
+    `steps`: draw each value until the next x (env steps, seconds); else join the points.
+    """
+    drawstyle = "steps-post" if steps else "default"
+    step: Literal["post"] | None = "post" if steps else None
+    ax.fill_between(
+        drawn.xs,
+        drawn.low,
+        drawn.high,
+        step=step,
+        color=colour,
+        alpha=0.2,
+        linewidth=0,
+        gid=f"{gid}:band",
+    )
+    ax.plot(
+        drawn.xs,
+        drawn.median,
+        color=colour,
+        linewidth=2.2,
+        drawstyle=drawstyle,
+        gid=f"{gid}:{line}",
+    )
+    if drawn.stops:
+        stops = np.array(drawn.stops)
+        ax.scatter(
+            stops[:, 0],
+            stops[:, 1],
+            s=26,
+            facecolors="white",
+            edgecolors=colour,
+            zorder=4,
+            gid=f"{gid}:stops",
+        )
+    if drawn.cut:
+        ax.plot(
+            drawn.xs[-1],
+            drawn.median[-1],
+            marker="|",
+            markersize=12,
+            color=colour,
+            gid=f"{gid}:cut",
+        )
+
+
+def draw_context(ax: Axes, drawn: SeedBand, steps: bool = True) -> None:
+    """Another panel's median, thin and grey, behind this panel's curves."""
+    ax.plot(
+        drawn.xs,
+        drawn.median,
+        color="#bbbbbb",
+        linewidth=1,
+        drawstyle="steps-post" if steps else "default",
+    )
+
+
+def legend(bands: Sequence[SeedBand]) -> tuple[list[Any], list[str]]:
+    """Legend entries for the band and for the marks the bands drew."""
+    handles: list[Any] = [Patch(color="grey", alpha=0.3)]
+    labels = ["lowest to highest seed"]
+    if any(b.stops for b in bands):
+        handles.append(
+            Line2D([], [], marker="o", markerfacecolor="white", markeredgecolor="black", ls="")
+        )
+        labels.append("a seed reached its target\nand stopped (held after)")
+    if any(b.cut for b in bands):
+        handles.append(Line2D([], [], marker="|", markersize=12, color="black", linestyle=""))
+        labels.append("a seed stopped short of\nits target (curve ends)")
+    return handles, labels

@@ -207,7 +207,7 @@ def test_aggregate_is_the_median_and_range_of_seeds_over_the_common_generations(
     legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert legend[0] == "CartPole-v1 · ga · seeds 0-2\n(median of 3 runs)"
     assert "lowest to highest seed" in legend
-    assert fig.axes[0].get_title() == "up to generation 7, the range all 3 runs cover"
+    assert fig.axes[0].get_title() == "up to generation 7, where a run short of the target stopped"
 
 
 def test_aggregate_bands_stay_within_the_seeds(tmp_path):

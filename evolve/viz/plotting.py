@@ -9,6 +9,15 @@ With `aggregate=True`, runs whose configurations differ only in the seed are dra
 the median across seeds of the best so far in a band from the lowest seed to the highest, every
 point over all the group's seeds (`evolve.viz.seeds` says how runs that stopped are counted);
 more than `panels.CROWDED` groups of several algorithm families get a panel per family.
+
+Only text is read: `history.csv` through the csv module (a last line still being written is left
+out, so a run in progress plots what it has so far) and `config.toml` through
+`evolve.config.load_file`. Nothing is unpickled. Figures are built on matplotlib's Agg canvas,
+without pyplot, so they never need a display:
+
+>>> from evolve.viz.plotting import figure, save  # doctest: +SKIP
+>>> fig = figure(["populations/run-a", "populations/run-b"], x="env_steps")  # doctest: +SKIP
+>>> save(fig, "plots/a-vs-b.svg")  # doctest: +SKIP
 """
 
 import dataclasses
@@ -401,14 +410,14 @@ def _aggregate(
     if not any(d.cut for d in drawn):
         return handles, labels, ""
     if len(groups) > 1:
-        return handles, labels, "each curve over the range all its seeds cover"
+        return handles, labels, "a curve ends where its first run short of the target stopped"
     stop = medians[0].xs[-1]
     end = {
         "generation": f"generation {stop:.0f}",
         "env_steps": f"{EngFormatter(sep='')(stop)} env steps",
         "seconds": f"{stop:.1f} s",
     }[x]
-    return handles, labels, f"up to {end}, the range all {len(runs)} runs cover"
+    return handles, labels, f"up to {end}, where a run short of the target stopped"
 
 
 def _common(values: Sequence[Any]) -> Any | None:

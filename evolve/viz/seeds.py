@@ -42,7 +42,6 @@ class SeedBand:
         low, median, high: the lowest, median and highest seed at each x (NaN where no seed
             has a number, e.g. a generation in which every individual failed).
         stops: `(x, y)` of each seed that reached its target and stopped before the curve's end.
-        seeds: how many seeds are behind every point.
         cut: the curve ends before the longest seed does, where a seed that had not reached
             its target stopped.
     """
@@ -52,7 +51,6 @@ class SeedBand:
     median: np.ndarray
     high: np.ndarray
     stops: list[tuple[float, float]]
-    seeds: int
     cut: bool
 
 
@@ -89,7 +87,7 @@ def band(curves: Sequence[SeedCurve], end: float) -> SeedBand | None:
     low, median, high = _quantiles(np.stack([held(c.xs, c.ys, xs) for c in curves]))
     stops = [(float(c.xs[-1]), float(c.ys[-1])) for c in curves if c.solved and c.xs[-1] < stop]
     cut = stop < max(float(c.xs[-1]) for c in curves)
-    return SeedBand(xs, low, median, high, stops, len(curves), cut)
+    return SeedBand(xs, low, median, high, stops, cut)
 
 
 def draw(

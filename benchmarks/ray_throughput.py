@@ -20,8 +20,8 @@ import numpy as np
 from support.measure import evolve_config, load, machine, rate, table
 
 from evolve import api
-from evolve.algorithms.base import Algorithm
 from evolve.core import seeding
+from evolve.core.algorithm import Algorithm
 from evolve.evaluation import Evaluator
 
 

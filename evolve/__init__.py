@@ -6,13 +6,48 @@ The Python API (`evolve.api`), imported on first use so that `import evolve` sta
 >>> cfg = evolve.make_config("cartpole", {"run.seed": 1})  # doctest: +SKIP
 >>> run = evolve.run(cfg)                                  # doctest: +SKIP
 >>> evolve.evaluate(run)["mean"]                           # doctest: +SKIP
+
+Being the package that stands on top of all the others, it also plugs the built-in algorithms
+(`evolve/algorithms/`) into the registry (`evolve.core.registry`), by where they live: the core
+below them cannot import them, and every import of evolve runs this module first, so the registry
+always holds them. A built-in algorithm is one module there and one line here; none is imported
+before it is looked up.
 """
 
 import importlib
 
+from evolve.core.registry import ALGORITHMS as _ALGORITHMS
+from evolve.core.registry import Flag as _Flag
+from evolve.core.registry import Plot as _Plot
+from evolve.version import __version__
+
 TYPE_CHECKING = False  # typing itself is not imported: `import evolve` stays cheap
 
-__version__ = "0.2.0"
+_ALGORITHMS.declare("ga", "evolve.algorithms.ga:GeneticAlgorithm", compare=True)
+_ALGORITHMS.declare(
+    "neat",
+    "evolve.algorithms.neat:NEAT",
+    flags=(_Flag("--neat-config", "config_file", "FILE.ini", "a neat-python config file"),),
+    plots=(
+        _Plot(
+            "species",
+            "evolve.algorithms.neat.plots:species_figure",
+            "members of each species per generation, stacked",
+        ),
+        _Plot(
+            "network",
+            "evolve.algorithms.neat.plots:network_figure",
+            "the champion's network, its compiled links",
+        ),
+    ),
+    compare=True,
+)
+_ALGORITHMS.declare("random", "evolve.algorithms.random_search:RandomSearch")
+_ALGORITHMS.declare("reinforce", "evolve.algorithms.reinforce:Reinforce", compare=True)
+_ALGORITHMS.declare("openai-es", "evolve.algorithms.openai_es:OpenAIES")
+_ALGORITHMS.declare("pgpe", "evolve.algorithms.pgpe:PGPE")
+_ALGORITHMS.declare("cma-es", "evolve.algorithms.cma_es:CMAES")
+_ALGORITHMS.declare("ars", "evolve.algorithms.ars:ARS")
 
 _EXPORTS = {
     "make_config": "evolve.api",
@@ -28,23 +63,23 @@ _EXPORTS = {
     "ProgressLine": "evolve.core.reporters",
     "Row": "evolve.core.history",
     "Outcome": "evolve.core.session",
-    "Algorithm": "evolve.algorithms.base",
-    "register": "evolve.algorithms",
+    "Algorithm": "evolve.core.algorithm",
+    "register": "evolve.core.registry",
     "setting": "evolve.config.fields",
-    "check_algorithm": "evolve.algorithms.checker",
+    "check_algorithm": "evolve.checker",
     "UsageError": "evolve.errors",
     "ArgumentError": "evolve.errors",
     "RunFailure": "evolve.errors",
 }
 
 if TYPE_CHECKING:
-    from evolve.algorithms import register
-    from evolve.algorithms.base import Algorithm
-    from evolve.algorithms.checker import check_algorithm
     from evolve.api import evaluate, make_config, plot, resume, run
+    from evolve.checker import check_algorithm
     from evolve.config import Config
     from evolve.config.fields import setting
+    from evolve.core.algorithm import Algorithm
     from evolve.core.history import Row
+    from evolve.core.registry import register
     from evolve.core.reporters import ProgressLine, Reporter
     from evolve.core.results import Policy, Run, load_run
     from evolve.core.session import Outcome

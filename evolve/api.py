@@ -32,7 +32,7 @@ from evolve.errors import ArgumentError, UsageError
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from evolve.algorithms.base import Algorithm
+    from evolve.core.algorithm import Algorithm
     from evolve.core.signals import GracefulStop
     from evolve.envs import EnvInfo
     from evolve.evaluation import Evaluator
@@ -300,12 +300,9 @@ def open_evaluator(config: Config, **evaluation: Any) -> "Evaluator":
 
 def new_algorithm(config: Config, evaluator: "Evaluator") -> "Algorithm":
     """A fresh instance of the config's algorithm, seeded as a run of it is."""
-    from evolve.algorithms import ALGORITHMS
-    from evolve.core import seeding
+    from evolve.core import selected
 
-    cls = ALGORITHMS.get_class(config.run.algorithm)
-    rng = seeding.algorithm_generator(config.run.seed)
-    return cls(config.algorithm, evaluator.setup.representation, rng)
+    return selected.new_algorithm(config, evaluator.setup.representation)
 
 
 def plot(
@@ -319,7 +316,8 @@ def plot(
 
     See `evolve.viz.plotting.figure` for what is drawn; `out` takes .png, .svg or .pdf.
     """
-    from evolve.viz import plotting, style
+    from evolve import style
+    from evolve.viz import plotting
 
     aggregate = argument("aggregate", aggregate, bool)
     if out is not None:

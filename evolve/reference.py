@@ -13,8 +13,8 @@ import dataclasses
 import typing
 from typing import Any
 
-from evolve.algorithms import ALGORITHMS
 from evolve.config.sections import COMMON
+from evolve.core.registry import ALGORITHMS
 
 COMMAND = "python -m evolve.reference > docs/configuration-reference.md"
 

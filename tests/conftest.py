@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
-from evolve.algorithms import ALGORITHMS
+from evolve.core.registry import ALGORITHMS
 
 settings.register_profile("ci", derandomize=True)  # CI explores the same examples every run
 if os.environ.get("CI"):

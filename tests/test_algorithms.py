@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 import evolve
-from evolve.algorithms import ALGORITHMS
-from evolve.algorithms.base import Algorithm
-from evolve.algorithms.checker import ContractError, check_algorithm
 from evolve.algorithms.ga import GASettings, GeneticAlgorithm
 from evolve.algorithms.random_search import RandomSearch
+from evolve.checker import ContractError, check_algorithm
 from evolve.config import Config
 from evolve.config.fields import setting
 from evolve.core import seeding
+from evolve.core.algorithm import Algorithm
+from evolve.core.registry import ALGORITHMS
 from evolve.core.store import CorruptFile
 from evolve.errors import UsageError
 from evolve.policies.heads import BinaryHead

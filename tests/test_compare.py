@@ -4,7 +4,7 @@ import numpy as np
 from helpers import one_line_error, run_cli
 
 import evolve
-from evolve.viz import compare as comparison
+from evolve import compare as comparison
 
 
 def test_compare_end_to_end_on_a_tiny_budget(tmp_path):

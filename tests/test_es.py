@@ -13,8 +13,8 @@ from evolve.algorithms.ars import ARS, ARSSettings, ars_step
 from evolve.algorithms.openai_es import OpenAIES, search_gradient
 from evolve.algorithms.optimizers import ClipUp
 from evolve.algorithms.pgpe import PGPE, clipped_stdev, pgpe_gradients
-from evolve.algorithms.shaping import centered_ranks
 from evolve.config import Config
+from evolve.core.shaping import centered_ranks
 from evolve.errors import UsageError
 
 TARGET = 0.5

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 import evolve
-from evolve.algorithms import ALGORITHMS
+from evolve.core.registry import ALGORITHMS
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 TINY = {"run.generations": 2, "evaluation.episodes": 2, "run.eval_episodes": 3}

@@ -12,11 +12,11 @@ import pytest
 from helpers import one_line_error, run_cli
 
 import evolve
-from evolve.core import memory, runner
+from evolve.core import memory, runner, selected
 from evolve.core.memory import GIB
 from evolve.envs import describe
 from evolve.errors import UsageError
-from evolve.evaluation import Setup, ray_start
+from evolve.evaluation import ray_start
 from evolve.evaluation.pool import WorkerPool
 
 
@@ -124,7 +124,7 @@ def test_the_estimate_counts_candidates_state_and_rollouts(overrides):
 
 def test_no_more_workers_than_an_evaluation_can_keep_busy():
     cfg = evolve.make_config(None, {"ga.pop_size": 4, "evaluation.workers": 3000})
-    setup = Setup.from_config(cfg, describe(cfg.env.id))
+    setup = selected.setup_for(cfg, describe(cfg.env.id))
     assert runner.useful_workers(cfg, setup) == 5  # 4 candidates (and a center, for some)
     blocks = cfg.replace("run", eval_episodes=100, eval_block=10)
     assert runner.useful_workers(blocks, setup) == 10  # 10 held-out blocks

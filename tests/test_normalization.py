@@ -6,11 +6,11 @@ import pytest
 from helpers import outcome, setup_for
 
 import evolve
-from evolve.algorithms import ALGORITHMS
-from evolve.core import checkpoint, store
+from evolve.core import checkpoint, selected, store
+from evolve.core.registry import ALGORITHMS
 from evolve.core.seeding import training_episode_seeds
 from evolve.envs.lockstep import open_lockstep
-from evolve.evaluation import Evaluator, PlayOptions, Setup
+from evolve.evaluation import Evaluator, PlayOptions
 from evolve.evaluation.rollout import play
 from evolve.policies.normalization import Moments, ObsFilter, ObsStats
 
@@ -216,7 +216,7 @@ def test_a_normalising_champion_replays_its_training_fitness_with_its_saved_filt
         directory=tmp_path,
         reporters=[keep_champion],
     )
-    setup = Setup.from_config(run.config, run.env)
+    setup = selected.setup_for(run.config, run.env)
     lockstep = open_lockstep(setup.info, 500, True)
     assert len(seen) > 1  # champions of several generations, the filter of each its own
     for generation, (arrays, fitness) in seen.items():

@@ -12,9 +12,10 @@ import pytest
 from helpers import LONG_RUN, file_size_limit, run_cli, start_cli, wait_for_rows
 from matplotlib.colors import to_rgba
 
+from evolve import style
 from evolve.core.history import COLUMNS
 from evolve.errors import UsageError
-from evolve.viz import plotting, style
+from evolve.viz import plotting
 
 HEADER = ",".join(COLUMNS)
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from evolve import api, config
 from evolve.config import Config
+from evolve.core import selected
 from evolve.core.machine import numpy_avx512, record
 from evolve.evaluation import Evaluator, Setup
 from evolve.policies.mlp import MLPLayout
@@ -64,7 +65,7 @@ def process_evaluators(
 
 def worker_setup(cfg: Config) -> Setup:
     """What each worker of a run of `cfg` builds, for the benchmarks that drive the internals."""
-    return Setup.from_config(*config.resolve(cfg))
+    return selected.setup_for(*config.resolve(cfg))
 
 
 def mlp_layout(setup: Setup) -> MLPLayout:

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from evolve import invariants
-from evolve.algorithms.base import Algorithm, S
+from evolve.core.algorithm import Algorithm, S
 
 if TYPE_CHECKING:
     from evolve.evaluation import Evaluation

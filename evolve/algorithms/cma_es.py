@@ -39,9 +39,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from evolve import invariants
-from evolve.algorithms.base import Algorithm
-from evolve.algorithms.shaping import ranking
 from evolve.config.fields import setting
+from evolve.core.algorithm import Algorithm
+from evolve.core.shaping import ranking
 
 if TYPE_CHECKING:
     from evolve.policies.vectors import ParameterVectors

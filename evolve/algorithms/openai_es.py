@@ -34,8 +34,8 @@ import numpy as np
 
 from evolve.algorithms.antithetic import AntitheticSearch, prefixed, unprefixed
 from evolve.algorithms.optimizers import Adam
-from evolve.algorithms.shaping import centered_ranks
 from evolve.config.fields import setting
+from evolve.core.shaping import centered_ranks
 
 if TYPE_CHECKING:
     from evolve.policies.vectors import ParameterVectors

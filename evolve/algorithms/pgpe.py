@@ -38,8 +38,8 @@ import numpy as np
 from evolve import invariants
 from evolve.algorithms.antithetic import AntitheticSearch, prefixed, unprefixed
 from evolve.algorithms.optimizers import ClipUp
-from evolve.algorithms.shaping import centered_ranks
 from evolve.config.fields import setting
+from evolve.core.shaping import centered_ranks
 
 if TYPE_CHECKING:
     from evolve.policies.vectors import ParameterVectors

@@ -6,8 +6,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from evolve import invariants
-from evolve.algorithms.base import Algorithm
 from evolve.config.fields import setting
+from evolve.core.algorithm import Algorithm
 
 if TYPE_CHECKING:
     from evolve.evaluation import Evaluation

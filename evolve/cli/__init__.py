@@ -75,7 +75,7 @@ def _main(argv: Sequence[str] | None) -> int:
     try:
         import numpy as np
 
-        from evolve.algorithms import load_target
+        from evolve.core.registry import load_target
 
         np.seterr(all="ignore")  # NaN/inf are detected and reported, not warned about
         return int(load_target(HANDLERS[args.command])(args))

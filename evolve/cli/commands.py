@@ -147,9 +147,9 @@ def listing(args: argparse.Namespace) -> int:
 
 def compare(args: argparse.Namespace) -> int:
     """`evolve compare`."""
-    from evolve.algorithms import ALGORITHMS
-    from evolve.viz import compare as comparison
-    from evolve.viz import style
+    from evolve import compare as comparison
+    from evolve import style
+    from evolve.core.registry import ALGORITHMS
 
     algorithms = comparison.check_algorithms(args.algos, list(ALGORITHMS))
     for flag, value in (("--seeds", args.seeds), ("--max-env-steps", args.max_env_steps)):

@@ -9,9 +9,9 @@ from __future__ import annotations
 import argparse
 import re
 
-from evolve import __version__
-from evolve.algorithms import ALGORITHMS
 from evolve.config.presets import preset_names
+from evolve.core.registry import ALGORITHMS
+from evolve.version import __version__
 
 TYPE_CHECKING = False  # typing is not imported at start-up
 if TYPE_CHECKING:

@@ -10,9 +10,9 @@ line on stderr and exit 2.
 import argparse
 from pathlib import Path
 
-from evolve.algorithms import ALGORITHMS, Plot, load_target
 from evolve.config import load_file
 from evolve.core import rundir
+from evolve.core.registry import ALGORITHMS, Plot, load_target
 from evolve.errors import UsageError
 
 
@@ -27,7 +27,8 @@ def _algorithm_plot(args: argparse.Namespace) -> tuple[str, Plot] | None:
 
 def plot(args: argparse.Namespace) -> int:
     """`evolve plot`."""
-    from evolve.viz import plotting, style
+    from evolve import style
+    from evolve.viz import plotting
 
     own = _algorithm_plot(args)
     if own is not None:
@@ -43,7 +44,7 @@ def plot(args: argparse.Namespace) -> int:
 
 def _own_plot(args: argparse.Namespace, algorithm: str, figure: Plot) -> int:
     """`plot NAME --FLAG`: one figure an algorithm draws of one of its runs."""
-    from evolve.viz import style
+    from evolve import style
 
     flag = f"--{figure.flag}"
     if len(args.names) > 1:

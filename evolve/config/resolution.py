@@ -2,8 +2,10 @@
 
 import math
 import os
+from dataclasses import fields
 from typing import TYPE_CHECKING
 
+from evolve.config.plugins import algorithms
 from evolve.config.sections import Config
 from evolve.config.sources import Sources
 from evolve.config.validation import selected_only_problems
@@ -16,11 +18,10 @@ if TYPE_CHECKING:
 def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, "EnvInfo"]:
     """Fill in env-dependent defaults; checks the env exists and has supported spaces.
 
-    Then the selected algorithm resolves what depends on the env for it
+    Then the selected algorithm resolves what depends on the env in its own section
     (`Algorithm.resolve_config`). Returns the resolved config and the env's description.
     """
     from evolve import envs
-    from evolve.algorithms import ALGORITHMS
     from evolve.envs.lockstep import dynamics_used
 
     try:
@@ -41,5 +42,10 @@ def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, "En
         vectorized = dynamics_used(info, config.evaluation.vector_env)[0] is not None
         config = config.replace("evaluation", chunks_per_worker=1 if vectorized else 4)
     selected_only_problems(config, origins)
-    config = ALGORITHMS[config.run.algorithm].resolve_config(config, info, origins)
+    name = config.run.algorithm
+    settings = algorithms()[name].resolve_config(config.algorithm, info, origins)
+    if settings != config.algorithm:  # validated as any value of the section is
+        config = config.replace(
+            name, **{f.name: getattr(settings, f.name) for f in fields(settings)}
+        )
     return config, info

@@ -1,8 +1,8 @@
 """The common config sections, and `Config`: them plus the algorithms' own sections.
 
 Each section is a frozen dataclass of `fields.setting` fields; an algorithm's section is its
-`Settings` class (see `evolve.algorithms.base`). A section's `check()` returns cross-field
-problems as `(key, message)` pairs.
+`Settings` class (see `evolve.core.algorithm`), known through `plugins`. A section's `check()`
+returns cross-field problems as `(key, message)` pairs.
 """
 
 import dataclasses
@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from evolve.config.fields import coerce, setting
+from evolve.config.plugins import algorithms
 from evolve.errors import UsageError
 
 
@@ -43,10 +44,9 @@ class RunSection:
 
     def check(self) -> list[tuple[str, str]]:
         """The algorithm must be registered; held-out blocks must divide the held-out episodes."""
-        from evolve.algorithms import ALGORITHMS
-
-        if self.algorithm not in ALGORITHMS:
-            return [("algorithm", f"unknown algorithm (known: {', '.join(ALGORITHMS)})")]
+        known = algorithms()
+        if self.algorithm not in known:
+            return [("algorithm", f"unknown algorithm (known: {', '.join(known)})")]
         if self.eval_block and self.eval_episodes % self.eval_block:
             return [("eval_block", f"must divide eval_episodes ({self.eval_episodes})")]
         return []
@@ -168,12 +168,11 @@ class Config:
             return getattr(self, name)
         if name in self.algorithms:
             return self.algorithms[name]
-        from evolve.algorithms import ALGORITHMS
-
-        if name not in ALGORITHMS:
-            known = ", ".join([*COMMON, *ALGORITHMS])
+        registered = algorithms()
+        if name not in registered:
+            known = ", ".join([*COMMON, *registered])
             raise UsageError(f"unknown section [{name}] (known: {known})")
-        return ALGORITHMS[name].Settings()
+        return registered[name].Settings()
 
     def replace(self, section: str, **values: Any) -> "Config":
         """A copy with some values of one section changed, each validated like a source's.

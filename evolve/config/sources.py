@@ -9,8 +9,8 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from evolve import safe_files
 from evolve.config.presets import DEFAULT, preset_names, preset_path
-from evolve.core import safe_files
 from evolve.errors import UsageError
 
 MAX_BYTES = 1 << 20

@@ -4,6 +4,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any
 
+from evolve.config.plugins import algorithms
 from evolve.config.sections import COMMON, Config, check_value, show
 from evolve.config.sources import Sources, read_toml
 from evolve.errors import UsageError
@@ -39,9 +40,8 @@ def build(sources: Sources) -> Config:
     every source. Besides the common sections, the config holds the selected algorithm's section
     and every other algorithm section a source set (each validated).
     """
-    from evolve.algorithms import ALGORITHMS
-
-    known = [*COMMON, *ALGORITHMS]
+    registered = algorithms()
+    known = [*COMMON, *registered]
     for section, key in sources.values:
         if section not in known:
             raise UsageError(
@@ -49,23 +49,21 @@ def build(sources: Sources) -> Config:
                 f"(known: {', '.join(known)})"
             )
     run = build_section("run", COMMON["run"], sources)
-    cls = ALGORITHMS[run.algorithm]
+    cls = registered[run.algorithm]
     sources = sources.copy()
     for section, values in cls.config_defaults.items():
         for key, value in values.items():
             if (section, key) not in sources.values:
                 sources.set(section, key, value, f"{run.algorithm} defaults")
     common = {name: build_section(name, section, sources) for name, section in COMMON.items()}
-    chosen = {run.algorithm} | {s for s, _ in sources.values if s in ALGORITHMS}
-    algorithms = {name: build_section(name, ALGORITHMS[name].Settings, sources) for name in chosen}
-    return Config(**common, algorithms=dict(sorted(algorithms.items())))
+    chosen = {run.algorithm} | {s for s, _ in sources.values if s in registered}
+    own = {name: build_section(name, registered[name].Settings, sources) for name in chosen}
+    return Config(**common, algorithms=dict(sorted(own.items())))
 
 
 def sections() -> dict[str, type[Any]]:
     """Every section a config can have: the common ones, then each registered algorithm's."""
-    from evolve.algorithms import ALGORITHMS
-
-    return {**COMMON, **{name: cls.Settings for name, cls in ALGORITHMS.items()}}
+    return {**COMMON, **{name: cls.Settings for name, cls in algorithms().items()}}
 
 
 def load_file(path: Path) -> Config:

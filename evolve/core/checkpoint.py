@@ -36,9 +36,9 @@ from typing import Any
 import numpy as np
 
 from evolve import invariants
-from evolve.algorithms.base import Algorithm
 from evolve.config.sections import show
 from evolve.core import champion, machine, pinned, store
+from evolve.core.algorithm import Algorithm
 from evolve.core.rundir import CHECKPOINTS
 from evolve.errors import UsageError
 from evolve.policies.base import Representation

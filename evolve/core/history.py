@@ -11,14 +11,14 @@ import csv
 import io
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import astuple, dataclass, fields
 from pathlib import Path
 from typing import TextIO
 
 import numpy as np
 
-from evolve.core import safe_files
+from evolve import safe_files
 from evolve.core.store import atomic_write
 from evolve.errors import UsageError
 
@@ -124,7 +124,7 @@ class HistoryWriter(CsvAppender):
         super().__init__(path, (*COLUMNS, *extra))
         self.extra = tuple(extra)
 
-    def write(self, row: Row, values: dict[str, object] | None = None) -> None:
+    def write(self, row: Row, values: Mapping[str, object] | None = None) -> None:
         """Append one generation's row with the values of the extra columns."""
         values = values or {}
         self.append([*astuple(row), *(values.get(c) for c in self.extra)])

@@ -18,7 +18,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from evolve.core import safe_files
+from evolve import safe_files
 from evolve.core.rundir import LOCK_FILE
 from evolve.errors import UsageError
 

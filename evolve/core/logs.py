@@ -16,7 +16,7 @@ from pathlib import Path
 
 import multiprocessing_logging
 
-from evolve.core import safe_files
+from evolve import safe_files
 from evolve.core.rundir import LOG_FILE
 
 _WAKE = "evolve: the run log closes"  # the message of the record that wakes a receiver

@@ -17,7 +17,7 @@ import platform
 from importlib import metadata
 from typing import Any
 
-from evolve import __version__
+from evolve.version import __version__
 
 COMPARED = (
     "machine",

@@ -11,8 +11,8 @@ one line.
 import os
 from pathlib import Path
 
-from evolve.algorithms import ALGORITHMS
 from evolve.config import Config
+from evolve.core import selected
 from evolve.envs import EnvInfo, checks
 from evolve.errors import UsageError
 
@@ -43,8 +43,8 @@ def available_bytes() -> int:
 
 def check_fits(cfg: Config, info: EnvInfo, available: int | None = None) -> None:
     """`UsageError` if the run's population would not fit in `available` bytes (default: now)."""
-    cls = ALGORITHMS[cfg.run.algorithm]
-    n_params = int(getattr(cls.representation_for(cfg, info), "n_params", 0))
+    cls = selected.algorithm_class(cfg)
+    n_params = int(getattr(selected.representation(cfg, info), "n_params", 0))
     slots = (cls.population_size(cfg.algorithm, n_params) + 1) * cfg.evaluation.episodes
     needed = cls.memory_bytes(cfg.algorithm, n_params) + slots * slot_bytes(cfg, info)
     available = available_bytes() if available is None else available

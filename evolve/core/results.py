@@ -17,10 +17,9 @@ import numpy as np
 
 from evolve import config
 from evolve.config import Config
-from evolve.core import champion, checkpoint, history, pinned, rundir
+from evolve.core import champion, checkpoint, history, pinned, rundir, selected
 from evolve.envs import EnvInfo, check_saved_env, checks
 from evolve.errors import UsageError
-from evolve.evaluation import Setup
 
 if TYPE_CHECKING:
     from evolve.core.session import Outcome
@@ -36,7 +35,7 @@ def saved_champion(run_dir: Path, cfg: Config, info: EnvInfo) -> champion.Champi
     found = checkpoint.recorded_config(run_dir)
     if found is not None:
         pinned.check(found[0], pinned.record(cfg), run_dir, found[1])
-    return champion.load(run_dir, Setup.from_config(cfg, info), cfg.policy.normalize_obs)
+    return champion.load(run_dir, selected.setup_for(cfg, info), cfg.policy.normalize_obs)
 
 
 class Policy:

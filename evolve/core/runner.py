@@ -6,10 +6,8 @@ import traceback
 from collections.abc import Sequence
 from pathlib import Path
 
-from evolve import __version__
-from evolve.algorithms import ALGORITHMS
 from evolve.config import Config, dumps
-from evolve.core import lock, logs, rundir, store
+from evolve.core import lock, logs, rundir, selected, store
 from evolve.core.reporters import Reporter
 from evolve.core.session import Outcome, Session
 from evolve.core.signals import GracefulStop
@@ -17,6 +15,7 @@ from evolve.envs import EnvInfo
 from evolve.envs.lockstep import stepping
 from evolve.errors import EnvFault, RunFailure, UsageError
 from evolve.evaluation import Evaluator, Setup
+from evolve.version import __version__
 
 log = logging.getLogger("evolve.runner")
 
@@ -27,7 +26,7 @@ def useful_workers(cfg: Config, setup: Setup) -> int:
     That is one per candidate of a generation (and its center), or per held-out block: a Ray
     started for `--workers 3000` on a population of 4 would otherwise hold 3000 actors.
     """
-    ev, cls = cfg.evaluation, ALGORITHMS[cfg.run.algorithm]
+    ev, cls = cfg.evaluation, selected.algorithm_class(cfg)
     n_params = int(getattr(setup.representation, "n_params", 0))
     blocks = cfg.run.eval_episodes // cfg.run.eval_block if cfg.run.eval_block else 1
     useful = min(ev.workers, max(cls.population_size(cfg.algorithm, n_params) + 1, blocks))
@@ -46,7 +45,7 @@ def useful_workers(cfg: Config, setup: Setup) -> int:
 def open_evaluator(cfg: Config, info: EnvInfo) -> Evaluator:
     """The evaluator of a resolved config: its workers' setup, backend and chunking."""
     ev = cfg.evaluation
-    setup = Setup.from_config(cfg, info)
+    setup = selected.setup_for(cfg, info)
     return Evaluator(
         setup,
         ev.backend,

@@ -8,7 +8,7 @@ files, the champion file, checkpoints and the reporters.
 The champion is the best contender by training fitness so far (a tie goes to the newer), where
 the contenders are the asked candidates, or the algorithm's `center()` when it has one (the
 distribution mean of an evolution strategy, evaluated on the same episodes as the candidates);
-for an algorithm that does not keep the best (`keeps_best_champion = False`), the latest one.
+for an algorithm whose one candidate is its current policy (`Needs.current_policy`), the latest one.
 It is saved with the observation filter it was evaluated with.
 """
 
@@ -25,15 +25,14 @@ from typing import Any
 
 import numpy as np
 
-from evolve.algorithms import ALGORITHMS
-from evolve.algorithms.base import Algorithm
-from evolve.algorithms.shaping import ranking
 from evolve.config import Config
-from evolve.core import checkpoint, history, machine, pinned, rundir, seeding, store
+from evolve.core import checkpoint, history, machine, pinned, rundir, seeding, selected, store
+from evolve.core.algorithm import Algorithm, Recorded
 from evolve.core.champion import playable
 from evolve.core.checkpoint import Progress
 from evolve.core.history import CsvAppender, HistoryWriter, Row, statistics
 from evolve.core.reporters import Reporter
+from evolve.core.shaping import ranking
 from evolve.core.signals import GenerationAbandoned, GracefulStop
 from evolve.errors import RunFailure, UsageError
 from evolve.evaluation import Evaluation, Evaluator, PlayOptions
@@ -120,10 +119,10 @@ def generation_inputs(
         batch = rep.concat(batch, rep.batch(center))
     seed = config.run.seed
     seeds = seeding.training_episode_seeds(seed, generation, config.evaluation.episodes)
-    sampled = algorithm.samples_actions or config.policy.stochastic
+    sampled = algorithm.needs.sampled_actions or config.policy.stochastic
     options = PlayOptions(
         sample_key=seeding.sampling_key(seed, generation) if sampled else None,
-        record=algorithm.records_episodes,
+        record=algorithm.needs.trajectories,
         obs_filter=obs_filter,
         obs_stats=obs_filter is not None,
     )
@@ -153,9 +152,7 @@ class Session:
         self.filter_dim = self.obs_dim if config.policy.normalize_obs else None
         self.reporters = tuple(reporters)
         self.stop = stop
-        cls = ALGORITHMS[config.run.algorithm]
-        rng = seeding.algorithm_generator(config.run.seed)
-        self.algorithm = cls(config.algorithm, self.representation, rng)
+        self.algorithm = selected.new_algorithm(config, self.representation)
         self.progress = Progress(
             obs_stats=ObsStats.empty(self.obs_dim) if config.policy.normalize_obs else None
         )
@@ -190,7 +187,7 @@ class Session:
             self.progress.finished = ""  # the limit may have been raised: the loop re-checks it
         generation = self.progress.generation
         history.truncate(self.run_dir / rundir.HISTORY_FILE, generation, expect_rows=generation)
-        for name in self.algorithm.record_files:
+        for name in self.algorithm.records.files:
             history.truncate(self.run_dir / name, generation)
         if self.progress.champion is not None:
             self._save_champion()
@@ -247,32 +244,29 @@ class Session:
         offset: int,
         fitness: np.ndarray,
         obs_filter: ObsFilter | None,
-    ) -> bool:
+    ) -> int | None:
         """Make the best contender (rows `offset` on of the batch) the champion, if it deserves.
 
         `obs_filter` is the filter the batch was evaluated with, saved with the champion so that
         it plays as it was selected (not the statistics its own generation has since added).
+        Returns the new champion's row of the batch (None: the champion stays).
         """
         contenders = fitness[offset:]
         best = int(ranking(contenders)[0])
         p = self.progress
-        keeps_best = self.algorithm.keeps_best_champion
+        keeps_best = not self.algorithm.needs.current_policy
         if np.isnan(contenders[best]) or (contenders[best] < p.champion_fitness and keeps_best):
-            return False
+            return None
         p.champion = self.representation.champion_arrays(batch, offset + best)
         if obs_filter is not None:
             p.champion |= obs_filter.to_arrays()
         p.champion_fitness = float(contenders[best])
-        if offset == 0:  # an asked candidate: the algorithm may describe it
-            for name, text in self.algorithm.champion_extras(best).items():
-                with self._writing(name):
-                    store.atomic_write(self.run_dir / name, text.encode())
         p.champion_generation, p.champion_evaluated, p.champion_eval_return = (
             generation,
             False,
             None,
         )
-        return True
+        return offset + best
 
     def _evaluate(
         self, generation: int, obs_filter: ObsFilter | None
@@ -303,8 +297,13 @@ class Session:
             )
         return batch, asked, result
 
-    def _generation(self, generation: int, started: float, seconds_before: float) -> Row:
-        """Evaluate one generation, update the algorithm and the champion, return its row."""
+    def _generation(
+        self, generation: int, started: float, seconds_before: float
+    ) -> tuple[Row, Recorded]:
+        """Evaluate one generation, update the algorithm and the champion.
+
+        Returns its history row, and the algorithm's extra records of it.
+        """
         run, p, algo = self.config.run, self.progress, self.algorithm
         obs_filter = self.obs_filter()  # of the generations before: this one plays with it
         batch, asked, result = self._evaluate(generation, obs_filter)
@@ -316,9 +315,12 @@ class Session:
             p.obs_stats.add(training.obs_moments)
         steps_before, p.env_steps = p.env_steps, p.env_steps + result.env_steps
         p.evaluations += len(batch)
-        changed = self._update_champion(
+        new_champion = self._update_champion(
             generation, batch, 0 if asked == len(batch) else asked, result.fitness, obs_filter
         )
+        changed = new_champion is not None
+        # an asked candidate (not the center) that became champion: the algorithm may describe it
+        recorded = algo.record(new_champion if asked == len(batch) else None)
         reached = p.champion_fitness >= self.target and not p.champion_evaluated
         periodic = (run.eval_every > 0 and (generation + 1) % run.eval_every == 0) or (
             run.eval_every_steps > 0
@@ -342,25 +344,25 @@ class Session:
             p.finished = GENERATION_LIMIT
         elif 0 < run.max_env_steps <= p.env_steps:
             p.finished = STEP_BUDGET
-        return Row(
+        summarised = training.returns.ravel() if algo.needs.current_policy else training.fitness
+        row = Row(
             generation=generation,
             env_steps=p.env_steps,
             evaluations=p.evaluations,
             seconds=p.seconds,
             failed=int(training.failed.sum()),
             eval_return=eval_return,
-            **statistics(algo.summary_values(training)),
+            **statistics(summarised),
         )
+        return row, recorded
 
     def run(self) -> Outcome:
         """Run generations until the target, the budget, the limit, a signal or a reporter stops it."""
         run, p = self.config.run, self.progress
-        history_out = HistoryWriter(
-            self.run_dir / rundir.HISTORY_FILE, self.algorithm.history_columns
-        )
+        own = self.algorithm.records
+        history_out = HistoryWriter(self.run_dir / rundir.HISTORY_FILE, own.columns)
         records = {
-            name: CsvAppender(self.run_dir / name, header)
-            for name, header in self.algorithm.record_files.items()
+            name: CsvAppender(self.run_dir / name, header) for name, header in own.files.items()
         }
         writers: list[CsvAppender] = [history_out, *records.values()]
         started, seconds_before = time.perf_counter(), p.seconds
@@ -376,7 +378,7 @@ class Session:
                     reporter.start_generation(p.generation)
                 before = Snapshot.take(p, self.algorithm)  # the checkpoint of this generation
                 try:
-                    row = self._generation(p.generation, started, seconds_before)
+                    row, recorded = self._generation(p.generation, started, seconds_before)
                 except GenerationAbandoned:
                     p = self.progress = before.progress
                     self.algorithm.restore(before.arrays, before.meta)
@@ -384,10 +386,7 @@ class Session:
                     self._checkpoint(writers)
                     log.info("%s during generation %d: it is dropped", reason, p.generation)
                     break
-                with self._writing(rundir.HISTORY_FILE):
-                    history_out.write(row, self.algorithm.history_values())
-                    for name, rows in self.algorithm.records().items():
-                        records[name].append(*rows)
+                self._write_records(row, recorded, history_out, records)
                 eval_return = row.eval_return
                 verdicts = [reporter.end_generation(row) for reporter in self.reporters]
                 if self.stop is not None and self.stop.requested and not p.finished:
@@ -418,6 +417,22 @@ class Session:
         for reporter in self.reporters:
             reporter.end_run(outcome)
         return outcome
+
+    def _write_records(
+        self,
+        row: Row,
+        recorded: Recorded,
+        history_out: HistoryWriter,
+        records: dict[str, CsvAppender],
+    ) -> None:
+        """The generation's history row and the algorithm's records of it."""
+        for name, text in recorded.champion_files.items():
+            with self._writing(name):
+                store.atomic_write(self.run_dir / name, text.encode())
+        with self._writing(rundir.HISTORY_FILE):
+            history_out.write(row, recorded.values)
+            for name, rows in recorded.rows.items():
+                records[name].append(*rows)
 
     @contextmanager
     def _writing(self, what: str) -> Iterator[None]:

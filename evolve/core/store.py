@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from evolve.core import safe_files
+from evolve import safe_files
 from evolve.core.rundir import CHAMPION_FILE
 from evolve.errors import UsageError
 

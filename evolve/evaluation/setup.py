@@ -3,7 +3,6 @@
 from dataclasses import dataclass
 from typing import Any
 
-from evolve.config import Config
 from evolve.envs import EnvInfo
 from evolve.policies.base import Representation
 
@@ -23,16 +22,3 @@ class Setup:
     max_episode_steps: int
     vector_env: bool
     representation: Representation[Any]
-
-    @classmethod
-    def from_config(cls, cfg: Config, info: EnvInfo) -> "Setup":
-        """The setup of a resolved config, with its algorithm's representation."""
-        from evolve.algorithms import ALGORITHMS
-
-        algorithm = ALGORITHMS.get_class(cfg.run.algorithm)
-        return cls(
-            info=info,
-            max_episode_steps=cfg.env.max_episode_steps,
-            vector_env=cfg.evaluation.vector_env,
-            representation=algorithm.representation_for(cfg, info),
-        )

@@ -15,7 +15,7 @@ from evolve.policies import heads
 from evolve.policies.mlp import MLPActor, MLPLayout
 
 if TYPE_CHECKING:
-    from evolve.config import Config
+    from evolve.config.sections import PolicySection
     from evolve.envs import EnvInfo
 
 
@@ -26,11 +26,11 @@ class ParameterVectors:
     layout: MLPLayout
 
     @classmethod
-    def from_config(cls, cfg: "Config", info: "EnvInfo") -> "ParameterVectors":
+    def from_policy(cls, policy: "PolicySection", info: "EnvInfo") -> "ParameterVectors":
         """The MLP of `[policy]` between the env's observation and its action head."""
-        head = heads.for_space(info.action_space, cfg.policy.action_std, cfg.policy.box_actions)
-        sizes = (info.obs_dim, *cfg.policy.hidden, head.n_outputs)
-        return cls(MLPLayout(sizes, cfg.policy.activation, head))
+        head = heads.for_space(info.action_space, policy.action_std, policy.box_actions)
+        sizes = (info.obs_dim, *policy.hidden, head.n_outputs)
+        return cls(MLPLayout(sizes, policy.activation, head))
 
     @property
     def n_params(self) -> int:

@@ -14,7 +14,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-from evolve.viz.style import SIZE
+from evolve.style import SIZE
 
 CROWDED = 4
 """The most curves one axes shows; past it, panels."""

@@ -43,10 +43,7 @@ from evolve.core import history, rundir
 from evolve.core.history import X_AXES
 from evolve.core.results import Run
 from evolve.errors import UsageError
-from evolve.viz.panels import CROWDED, by_family, grid
-from evolve.viz.seeds import SeedBand, SeedCurve, band, draw, draw_context
-from evolve.viz.seeds import legend as seed_legend
-from evolve.viz.style import (
+from evolve.style import (
     BEST,
     FIGURE_LEGEND,
     HELDOUT,
@@ -59,6 +56,9 @@ from evolve.viz.style import (
     colours,
     new_figure,
 )
+from evolve.viz.panels import CROWDED, by_family, grid
+from evolve.viz.seeds import SeedBand, SeedCurve, band, draw, draw_context
+from evolve.viz.seeds import legend as seed_legend
 
 # Settings that never change results (workers and backend may change, results must not:
 # docs/determinism.md).

@@ -12,23 +12,23 @@ run's `config.toml`, so a resume never needs the file again. Each generation's s
 """
 
 import json
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass, make_dataclass
+from dataclasses import asdict, dataclass, make_dataclass, replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from evolve.algorithms.base import Algorithm, Record
 from evolve.algorithms.neat import config as neat_config
 from evolve.algorithms.neat.evolution import NEATEvolution
 from evolve.algorithms.neat.genome import CompiledGenome, compile_genome
 from evolve.algorithms.neat.heads import allowed_outputs, neat_head
 from evolve.algorithms.neat.representation import CompiledGenomes
 from evolve.config.fields import setting
+from evolve.core.algorithm import Algorithm, Recorded, Records
 from evolve.errors import UsageError
 
 if TYPE_CHECKING:
-    from evolve.config import Config, Sources
+    from evolve.config import Sources
+    from evolve.config.sections import PolicySection
     from evolve.envs import EnvInfo
     from evolve.evaluation import Evaluation
 
@@ -91,8 +91,7 @@ class NEAT(Algorithm[Any]):  # its settings' dataclass is made from neat-python'
 
     name = "neat"
     Settings = NEATSettings
-    history_columns: ClassVar[tuple[str, ...]] = ("species",)
-    record_files: ClassVar[Mapping[str, tuple[str, ...]]] = {SPECIES_FILE: SPECIES_COLUMNS}
+    records: ClassVar[Records] = Records(("species",), {SPECIES_FILE: SPECIES_COLUMNS})
     fixed_state_shapes: ClassVar[bool] = False  # genomes grow
     representation: CompiledGenomes
 
@@ -107,16 +106,18 @@ class NEAT(Algorithm[Any]):  # its settings' dataclass is made from neat-python'
         self._asked: _Generation | None = None
 
     @classmethod
-    def representation_for(cls, cfg: "Config", info: "EnvInfo") -> CompiledGenomes:
+    def representation_for(
+        cls, settings: Any, policy: "PolicySection", info: "EnvInfo"
+    ) -> CompiledGenomes:
         """Compiled genomes of `neat.outputs` outputs, read as actions of the env's space."""
-        outputs = cfg.algorithms[cls.name].outputs or allowed_outputs(info.action_space)[0]
-        head = neat_head(info.action_space, outputs, cfg.policy.action_std)
+        outputs = settings.outputs or allowed_outputs(info.action_space)[0]
+        head = neat_head(info.action_space, outputs, policy.action_std)
         return CompiledGenomes(info.obs_dim, head)
 
     @classmethod
-    def resolve_config(cls, cfg: "Config", info: "EnvInfo", sources: "Sources | None") -> "Config":
+    def resolve_config(cls, settings: Any, info: "EnvInfo", sources: "Sources | None") -> Any:
         """Build the neat-python config once (checking every key) and write its values back."""
-        s = cfg.algorithms[cls.name]
+        s = settings
         allowed = allowed_outputs(info.action_space)
         if s.config_file:
             parsed = neat_config.config_from_file(s.config_file, info.obs_dim, allowed, env=info.id)
@@ -139,7 +140,7 @@ class NEAT(Algorithm[Any]):  # its settings' dataclass is made from neat-python'
         values = neat_config.section_values(parsed)
         values = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
         outputs = int(parsed.genome_config.num_outputs)
-        return cfg.replace(cls.name, **values, config_file="", outputs=outputs)
+        return replace(s, **values, config_file="", outputs=outputs)
 
     def _current(self) -> "_Generation":
         generation = self.evolution.generation
@@ -165,18 +166,18 @@ class NEAT(Algorithm[Any]):  # its settings' dataclass is made from neat-python'
         keys = [g.key for g in self._current().genomes]
         self.evolution.tell(dict(zip(keys, fitness.tolist(), strict=True)))
 
-    def history_values(self) -> dict[str, Any]:
-        """The number of species of the generation just evaluated."""
-        return {"species": len(self._evaluated().species)}
-
-    def records(self) -> dict[str, list[Record]]:
-        """Members per species of the generation just evaluated, for `species.csv`."""
+    def record(self, champion: int | None) -> Recorded:
+        """Its species: their number, their members (`species.csv`); a new champion's network."""
         asked = self._evaluated()
         generation, sizes = asked.generation, asked.species
-        return {SPECIES_FILE: [(generation, key, size) for key, size in sorted(sizes.items())]}
+        return Recorded(
+            values={"species": len(sizes)},
+            rows={SPECIES_FILE: [(generation, key, size) for key, size in sorted(sizes.items())]},
+            champion_files={} if champion is None else self._network_file(champion),
+        )
 
-    def champion_extras(self, index: int) -> dict[str, str]:
-        """The champion in neat-python's JSON network format (`neat.export`)."""
+    def _network_file(self, index: int) -> dict[str, str]:
+        """Asked genome `index` in neat-python's JSON network format (`neat.export`)."""
         import neat
         from neat.export import export_network_json
 

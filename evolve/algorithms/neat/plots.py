@@ -7,10 +7,11 @@ inputs on the left, hidden nodes in columns by layer, outputs on the right, link
 sign of their weight and as wide as its magnitude. Only the links that compiled are drawn: enabled
 ones on a path to an output, the network `neat.nn.FeedForwardNetwork` evaluates.
 
-Both figures are sized, styled and saved like `evolve.viz.plotting`'s:
+Both figures are sized and styled as every evolve figure is (`evolve.style`), and saved so too:
 
->>> from evolve import neat_plots, plotting  # doctest: +SKIP
->>> plotting.save(neat_plots.species_figure("populations/n"), "plots/n-species.png")  # doctest: +SKIP
+>>> from evolve import style  # doctest: +SKIP
+>>> from evolve.algorithms.neat import plots  # doctest: +SKIP
+>>> style.save(plots.species_figure("populations/n"), "plots/n-species.png")  # doctest: +SKIP
 """
 
 import csv
@@ -26,16 +27,16 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
-from evolve import config
+from evolve import config, safe_files
 from evolve.algorithms.neat.algorithm import SPECIES_COLUMNS, SPECIES_FILE
 from evolve.algorithms.neat.functions import ACTIVATION_NAMES, AGGREGATION_NAMES, CONSTANT_COLUMNS
 from evolve.algorithms.neat.genome import CompiledGenome
 from evolve.config import Config
-from evolve.core import rundir, safe_files, store
+from evolve.core import rundir, store
 from evolve.core.history import MAX_BYTES as CSV_MAX_BYTES
 from evolve.core.results import Run
 from evolve.errors import UsageError
-from evolve.viz.style import LEGEND, PALETTE, SIZE, STYLE, colours, new_figure
+from evolve.style import LEGEND, PALETTE, SIZE, STYLE, colours, new_figure
 
 LEGEND_MAX = len(PALETTE)
 """Species get a legend entry (and a palette colour) up to this many; past it, viridis, no legend."""

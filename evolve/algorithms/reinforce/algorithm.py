@@ -15,10 +15,10 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from evolve import invariants
-from evolve.algorithms.base import Algorithm
 from evolve.algorithms.optimizers import Adam
 from evolve.algorithms.reinforce import gradient as pg
 from evolve.config.fields import setting
+from evolve.core.algorithm import POLICY_GRADIENT, Algorithm
 from evolve.policies import noise
 from evolve.policies.heads import BoxHead
 from evolve.policies.mlp import MLPLayout
@@ -52,9 +52,7 @@ class Reinforce(Algorithm[ReinforceSettings]):
 
     name = "reinforce"
     Settings = ReinforceSettings
-    samples_actions = True
-    records_episodes = True
-    keeps_best_champion = False
+    needs = POLICY_GRADIENT
     config_defaults: ClassVar[dict[str, dict[str, Any]]] = {
         "policy": {"hidden": [5], "activation": "elu"},
         "evaluation": {"episodes": 10},
@@ -75,10 +73,6 @@ class Reinforce(Algorithm[ReinforceSettings]):
     def ask(self) -> np.ndarray:
         """The current policy, the one candidate of the iteration."""
         return self.params.astype(np.float32)[None]
-
-    def summary_values(self, evaluation: "Evaluation") -> np.ndarray:
-        """The iteration's episode returns (there is one candidate)."""
-        return evaluation.returns.ravel()
 
     def tell(self, fitness: np.ndarray, evaluation: "Evaluation | None" = None) -> None:
         """One policy-gradient step from the iteration's recorded episodes."""

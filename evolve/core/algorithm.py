@@ -8,22 +8,84 @@ workers use to turn candidates into actors and the session to save the champion.
 A new algorithm subclasses `Algorithm`, sets `name` and `Settings` (a frozen dataclass of
 `evolve.config.fields.setting` fields: its config section), writes `ask`, `tell` and, if it keeps
 more than its generator, `state`/`restore`; then `evolve.register(cls)`, and
-`evolve.check_algorithm(cls)` tells whether it keeps the contract.
+`evolve.check_algorithm(cls)` tells whether it keeps the contract. What it needs of its
+evaluations beyond fitness is one value (`Needs`), and what it records beside the session's
+history one channel (`Records`, filled by `record`).
 """
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 
+from evolve.policies.vectors import ParameterVectors
+
 if TYPE_CHECKING:
-    from evolve.config import Config, Sources
+    from evolve.config import Sources
+    from evolve.config.sections import PolicySection
     from evolve.envs import EnvInfo
     from evolve.evaluation import Evaluation
     from evolve.policies.base import Representation
 
 Record = Sequence[object]
+
+
+@dataclass(frozen=True)
+class Needs:
+    """What an algorithm needs of its training evaluations, and how the session reads them.
+
+    The defaults suit a population method, which learns from fitness alone. A policy-gradient
+    method (REINFORCE; PPO would be another) learns from the episodes of its one current policy:
+    `POLICY_GRADIENT`.
+
+    Attributes:
+        sampled_actions: every training episode samples its actions (the exploration a policy
+            gradient learns from); otherwise they follow `policy.stochastic`.
+        trajectories: `tell` gets the episodes themselves (observations, actions, rewards).
+        current_policy: the one candidate is the current policy, whose sampled returns are not
+            comparable over time: the champion is the latest, not the best so far, and the
+            history summarises the episodes' returns, not the candidates' fitness.
+    """
+
+    sampled_actions: bool = False
+    trajectories: bool = False
+    current_policy: bool = False
+
+
+POLICY_GRADIENT = Needs(sampled_actions=True, trajectories=True, current_policy=True)
+
+
+@dataclass(frozen=True)
+class Records:
+    """What an algorithm records beside the session's history, declared once (NEAT: its species).
+
+    Attributes:
+        columns: extra `history.csv` columns.
+        files: extra CSV files of the run directory, name -> header; each generation appends its
+            rows (the first column is the generation), cut back on resume like the history.
+    """
+
+    columns: tuple[str, ...] = ()
+    files: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Recorded:
+    """One generation's extra records, as `Algorithm.record` gives them.
+
+    Attributes:
+        values: of `Records.columns`, for the generation's history row.
+        rows: for each of `Records.files`, the rows it appends.
+        champion_files: name -> text of files describing the candidate that became champion.
+    """
+
+    values: Mapping[str, Any] = field(default_factory=dict)
+    rows: Mapping[str, Sequence[Record]] = field(default_factory=dict)
+    champion_files: Mapping[str, str] = field(default_factory=dict)
+
+
 S = TypeVar("S")  # the algorithm's settings: its config section's dataclass
 #: Bytes a candidate's parameter takes, roughly: float64 in the population and its offspring, and
 #: float32 in the batch the workers are sent.
@@ -37,19 +99,10 @@ class Algorithm(ABC, Generic[S]):
     Settings: ClassVar[type[Any]]
     #: Defaults this algorithm brings to other sections, below presets, files and flags.
     config_defaults: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
-    #: Extra `history.csv` columns, filled by `history_values`.
-    history_columns: ClassVar[tuple[str, ...]] = ()
-    #: Extra CSV files of the run directory, name -> header, appended from `records` each
-    #: generation (the first column is the generation) and cut back on resume like the history.
-    record_files: ClassVar[Mapping[str, tuple[str, ...]]] = {}
-    #: Whether its evaluations always sample actions (policy gradients need the exploration);
-    #: otherwise they follow `policy.stochastic`.
-    samples_actions: ClassVar[bool] = False
-    #: Whether `tell` needs the episodes themselves (observations, actions, rewards).
-    records_episodes: ClassVar[bool] = False
-    #: True: the champion is the best contender so far; False: the latest one (the current policy
-    #: of a gradient method, whose training returns are sampled and not comparable over time).
-    keeps_best_champion: ClassVar[bool] = True
+    #: What its training evaluations must give it, and how the session reads them.
+    needs: ClassVar[Needs] = Needs()
+    #: What it records beside the session's history (filled each generation by `record`).
+    records: ClassVar[Records] = Records()
     #: Whether the arrays of `state()` keep the shapes a fresh instance's have (a resume refuses
     #: a checkpoint whose arrays do not); False for a state that grows, as NEAT's genomes do.
     fixed_state_shapes: ClassVar[bool] = True
@@ -62,11 +115,11 @@ class Algorithm(ABC, Generic[S]):
         self.rng = rng
 
     @classmethod
-    def representation_for(cls, cfg: "Config", info: "EnvInfo") -> "Representation":
-        """What this algorithm's candidates are, for a resolved config (default: MLP parameters)."""
-        from evolve.policies.vectors import ParameterVectors
-
-        return ParameterVectors.from_config(cfg, info)
+    def representation_for(
+        cls, settings: S, policy: "PolicySection", info: "EnvInfo"
+    ) -> "Representation[Any]":
+        """What its candidates are, for its resolved settings (default: the `[policy]` MLP's rows)."""
+        return ParameterVectors.from_policy(policy, info)
 
     @classmethod
     def population_size(cls, settings: Any, n_params: int) -> int:
@@ -83,9 +136,13 @@ class Algorithm(ABC, Generic[S]):
         return BYTES_PER_PARAMETER * (cls.population_size(settings, n_params) + 1) * n_params
 
     @classmethod
-    def resolve_config(cls, cfg: "Config", info: "EnvInfo", sources: "Sources | None") -> "Config":
-        """The config with this algorithm's env-dependent values resolved (default: unchanged)."""
-        return cfg
+    def resolve_config(cls, settings: S, info: "EnvInfo", sources: "Sources | None") -> S:
+        """Its settings with what depends on the env resolved (default: unchanged).
+
+        `sources` says where each value came from, for an error naming it; the config validates
+        the values returned as it does any other.
+        """
+        return settings
 
     @abstractmethod
     def ask(self) -> Any:
@@ -96,7 +153,7 @@ class Algorithm(ABC, Generic[S]):
         """Learn from the candidates' fitness `(P,)` (NaN marks a failed candidate).
 
         `evaluation` is the whole evaluation of `ask`'s candidates (per-episode returns and
-        lengths, and the recorded episodes when `records_episodes` is set); the session always
+        lengths, and the recorded episodes when `needs.trajectories` is set); the session always
         passes it, and an algorithm that learns from fitness alone may be told without it.
         """
 
@@ -109,21 +166,13 @@ class Algorithm(ABC, Generic[S]):
         """
         return None
 
-    def summary_values(self, evaluation: "Evaluation") -> np.ndarray:
-        """The values the history's best/mean/median/std/min summarise (default: the fitness)."""
-        return evaluation.fitness
+    def record(self, champion: int | None) -> Recorded:
+        """The extra records of the generation just told (`records`), if it declares any.
 
-    def history_values(self) -> dict[str, Any]:
-        """Values of `history_columns` for the generation just evaluated."""
-        return {}
-
-    def records(self) -> dict[str, list[Record]]:
-        """Rows for each of `record_files`, for the generation just evaluated."""
-        return {}
-
-    def champion_extras(self, index: int) -> dict[str, str]:
-        """Extra files (name -> text) describing asked candidate `index` as it becomes champion."""
-        return {}
+        `champion` is the asked candidate that has just become the champion, if one has: its
+        `champion_files` describe it.
+        """
+        return Recorded()
 
     def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Everything the next `ask` depends on: arrays, and JSON-able metadata (the RNG state)."""
@@ -138,13 +187,3 @@ class Algorithm(ABC, Generic[S]):
         it, and the resume falls back to an older checkpoint instead of running on it.
         """
         self.rng.bit_generator.state = meta["rng"]
-
-
-def ranking(fitness: np.ndarray) -> np.ndarray:
-    """Indices from best to worst; failed (NaN) candidates last, ties broken by index.
-
-    >>> ranking(np.array([1.0, np.nan, 3.0, 1.0])).tolist()
-    [2, 0, 3, 1]
-    """
-    key = np.where(np.isnan(fitness), -np.inf, fitness)
-    return np.argsort(-key, kind="stable")

@@ -36,10 +36,10 @@ from evolve.core import rundir
 from evolve.core.results import read_history
 from evolve.errors import RunFailure, UsageError
 from evolve.evaluation.pool import TaskLost, WorkerPool
+from evolve.style import FIGURE_LEGEND, STYLE, colours
 from evolve.viz.panels import CROWDED, by_family, grid
 from evolve.viz.seeds import SeedBand, SeedCurve, band, draw, draw_context
 from evolve.viz.seeds import legend as seed_legend
-from evolve.viz.style import FIGURE_LEGEND, STYLE, colours
 
 EVALUATIONS = 30
 """Held-out evaluations along the budget, for the curves."""

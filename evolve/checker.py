@@ -22,17 +22,18 @@ import tempfile
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-from evolve.algorithms import ALGORITHMS
-from evolve.algorithms.base import Algorithm
-from evolve.core import seeding, store
+from evolve import api
+from evolve.config import Config, resolve
+from evolve.core import seeding, selected, store
+from evolve.core.algorithm import Algorithm
+from evolve.core.registry import ALGORITHMS
+from evolve.core.session import generation_inputs
+from evolve.evaluation import Evaluator
 from evolve.policies.base import Batch, Representation
-
-if TYPE_CHECKING:
-    from evolve.config import Config
 
 
 class ContractError(AssertionError):
@@ -97,13 +98,10 @@ def _history(run_dir: Path) -> list[list[str]]:
 class _Fixture:
     """An algorithm's config, representation and an in-process evaluator, for the unit clauses."""
 
-    def __init__(self, cls: type[Algorithm[Any]], config: "Config") -> None:
-        from evolve.config import resolve
-        from evolve.evaluation import Evaluator, Setup
-
+    def __init__(self, cls: type[Algorithm[Any]], config: Config) -> None:
         self.cls, self.config = cls, config
         self.config, self.info = resolve(config)
-        self.setup = Setup.from_config(self.config, self.info)
+        self.setup = selected.setup_for(self.config, self.info)
         self.representation = self.setup.representation
         self.evaluator = Evaluator(self.setup, "serial", 1, 1)
 
@@ -118,16 +116,8 @@ class _Fixture:
 
     def step(self, algorithm: Algorithm, generation: int, failed: slice | None = None) -> None:
         """Evaluate `algorithm`'s candidates as a session would, and tell it the fitness."""
-        from evolve.evaluation import PlayOptions
-
-        batch = self.representation.batch(algorithm.ask())
-        seeds = seeding.training_episode_seeds(0, generation, self.config.evaluation.episodes)
-        sampled = algorithm.samples_actions or self.config.policy.stochastic
-        options = PlayOptions(
-            sample_key=seeding.sampling_key(0, generation) if sampled else None,
-            record=algorithm.records_episodes,
-        )
-        evaluation = self.evaluator.evaluate(batch, seeds, options)
+        batch, asked, seeds, options = generation_inputs(self.config, algorithm, generation, None)
+        evaluation = self.evaluator.evaluate(batch, seeds, options).rows(0, asked)
         if failed is not None:
             evaluation.fitness[failed] = np.nan
             evaluation.failed[failed] = True
@@ -197,11 +187,9 @@ def _checkpointed(algorithm: Algorithm) -> tuple[dict[str, np.ndarray], Any]:
 
 
 def _check_runs(name: str, overrides: Mapping[str, Any], directory: Path) -> None:
-    import evolve
-
     def run(run_name: str, **changes: Any) -> Path:
-        cfg = evolve.make_config(None, {**overrides, **changes})
-        return evolve.run(cfg, name=run_name, directory=directory).path
+        cfg = api.make_config(None, {**overrides, **changes})
+        return api.run(cfg, name=run_name, directory=directory).path
 
     def outcome(run_dir: Path) -> tuple[list[list[str]], bytes]:
         return _history(run_dir), (run_dir / "champion.evolve").read_bytes()
@@ -218,7 +206,7 @@ def _check_runs(name: str, overrides: Mapping[str, Any], directory: Path) -> Non
     generations = int(overrides["run.generations"])
     with _clause("a run resumed from its checkpoint ends with a history and a champion"):
         split = run("split", **{"run.generations": generations // 2, "evaluation.workers": 1})
-        evolve.resume(split, generations=generations, workers=3)
+        api.resume(split, generations=generations, workers=3)
         resumed = outcome(split)
     _require(
         resumed == expected, "a run resumed from its checkpoint equals a run that never stopped"
@@ -239,8 +227,6 @@ def check_algorithm(
         overrides: `{"section.key": value}` for its runs (e.g. a small population).
         directory: where the runs are written (default: a temporary directory, removed after).
     """
-    import evolve
-
     if not (isinstance(cls, type) and issubclass(cls, Algorithm)):
         raise ContractError(f"the class checked is an evolve.Algorithm subclass (not {cls!r})")
     settings_cls = getattr(cls, "Settings", None)
@@ -262,7 +248,7 @@ def check_algorithm(
     }
     with _registered(cls):
         with _clause("its default settings make a valid config"):
-            config = evolve.make_config(None, settings)
+            config = api.make_config(None, settings)
         with _clause("representation_for() gives its candidates' representation for the config"):
             fixture = _Fixture(cls, config)
         try:

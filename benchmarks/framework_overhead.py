@@ -23,8 +23,7 @@ from support.measure import evolve_config, load, machine, median, table, worker_
 
 from evolve.core import logs, rundir
 from evolve.core.history import Row
-from evolve.core.reporters import Reporter
-from evolve.core.session import Session
+from evolve.core.session import Reporter, Session
 from evolve.evaluation import Evaluation, PlayOptions, Setup
 from evolve.evaluation.evaluator import Progress
 

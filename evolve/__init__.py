@@ -59,7 +59,7 @@ _EXPORTS = {
     "Run": "evolve.core.results",
     "Policy": "evolve.core.results",
     "Config": "evolve.config",
-    "Reporter": "evolve.core.reporters",
+    "Reporter": "evolve.core.session",
     "ProgressLine": "evolve.core.reporters",
     "Row": "evolve.core.history",
     "Outcome": "evolve.core.session",
@@ -80,9 +80,9 @@ if TYPE_CHECKING:
     from evolve.core.algorithm import Algorithm
     from evolve.core.history import Row
     from evolve.core.registry import register
-    from evolve.core.reporters import ProgressLine, Reporter
+    from evolve.core.reporters import ProgressLine
     from evolve.core.results import Policy, Run, load_run
-    from evolve.core.session import Outcome
+    from evolve.core.session import Outcome, Reporter
     from evolve.errors import ArgumentError, RunFailure, UsageError
 
 

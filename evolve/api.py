@@ -25,8 +25,9 @@ from evolve.config import Config, Sources, build, load_source, read_toml, resolv
 from evolve.config.fields import argument
 from evolve.core import rundir
 from evolve.core.history import Row
-from evolve.core.reporters import Reporter, as_reporters
+from evolve.core.reporters import as_reporters
 from evolve.core.results import Run, load_run, saved_champion, saved_config
+from evolve.core.session import Reporter
 from evolve.errors import ArgumentError, UsageError
 
 if TYPE_CHECKING:

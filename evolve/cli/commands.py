@@ -11,8 +11,9 @@ from evolve import api
 from evolve.cli.parser import RUN_FLAGS, algorithm_flags
 from evolve.config import Config, Sources, load_source
 from evolve.core import rundir
-from evolve.core.reporters import ProgressLine, Reporter
+from evolve.core.reporters import ProgressLine
 from evolve.core.results import Run, list_runs
+from evolve.core.session import Reporter
 from evolve.core.signals import GracefulStop
 from evolve.errors import UsageError
 

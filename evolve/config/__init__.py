@@ -15,13 +15,12 @@ TYPE_CHECKING = False
 if TYPE_CHECKING:
     from evolve.config.presets import preset_names
     from evolve.config.resolution import resolve
-    from evolve.config.sections import Config
     from evolve.config.sources import Sources, load_source, parse_assignment, read_toml
     from evolve.config.toml import dumps
-    from evolve.config.validation import build, load_file
+    from evolve.config.validation import Config, build, load_file
 
 _EXPORTS = {
-    "Config": "sections",
+    "Config": "validation",
     "Sources": "sources",
     "build": "validation",
     "dumps": "toml",

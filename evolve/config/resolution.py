@@ -6,9 +6,8 @@ from dataclasses import fields
 from typing import TYPE_CHECKING
 
 from evolve.config.plugins import algorithms
-from evolve.config.sections import Config
 from evolve.config.sources import Sources
-from evolve.config.validation import selected_only_problems
+from evolve.config.validation import Config, selected_only_problems
 from evolve.errors import UsageError
 
 if TYPE_CHECKING:

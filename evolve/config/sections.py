@@ -1,4 +1,4 @@
-"""The common config sections, and `Config`: them plus the algorithms' own sections.
+"""The common config sections (`[run]`, `[env]`, `[policy]`, `[evaluation]`), and checking a value.
 
 Each section is a frozen dataclass of `fields.setting` fields; an algorithm's section is its
 `Settings` class (see `evolve.core.algorithm`), known through `plugins`. A section's `check()`
@@ -7,13 +7,11 @@ returns cross-field problems as `(key, message)` pairs.
 
 import dataclasses
 import typing
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from evolve.config.fields import coerce, setting
 from evolve.config.plugins import algorithms
-from evolve.errors import UsageError
 
 
 @dataclass(frozen=True)
@@ -142,71 +140,3 @@ def show(value: Any) -> str:
     """A value as an error message quotes it: its repr, cut at 60 characters."""
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
-
-
-@dataclass(frozen=True)
-class Config:
-    """A validated configuration: the common sections and the algorithms' sections.
-
-    `algorithms` holds the selected algorithm's section and any other one a source set.
-    """
-
-    run: RunSection
-    env: EnvSection
-    policy: PolicySection
-    evaluation: EvaluationSection
-    algorithms: Mapping[str, Any]
-
-    @property
-    def algorithm(self) -> Any:
-        """The settings of the selected algorithm."""
-        return self.algorithms[self.run.algorithm]
-
-    def section(self, name: str) -> Any:
-        """A section by name: a common one, or an algorithm's (its defaults if none was set)."""
-        if name in COMMON:
-            return getattr(self, name)
-        if name in self.algorithms:
-            return self.algorithms[name]
-        registered = algorithms()
-        if name not in registered:
-            known = ", ".join([*COMMON, *registered])
-            raise UsageError(f"unknown section [{name}] (known: {known})")
-        return registered[name].Settings()
-
-    def replace(self, section: str, **values: Any) -> "Config":
-        """A copy with some values of one section changed, each validated like a source's.
-
-        >>> Config.defaults().replace("ga", sigma=0.05).algorithm.sigma
-        0.05
-        >>> Config.defaults().replace("ga", sigma=-5.0)
-        Traceback (most recent call last):
-        ...
-        evolve.errors.UsageError: replace: ga.sigma = -5.0: must be >= 0.0
-        """
-        current = self.section(section)
-        cls = type(current)
-        converted = {}
-        for key, value in values.items():
-            try:
-                converted[key] = check_value(cls, section, key, value)
-            except ValueError as exc:
-                raise UsageError(f"replace: {section}.{key} = {show(value)}: {exc}") from None
-        new = dataclasses.replace(current, **converted)
-        for key, message in getattr(new, "check", lambda: [])():
-            raise UsageError(f"replace: {section}.{key} = {show(getattr(new, key))}: {message}")
-        if section in COMMON:
-            config = dataclasses.replace(self, **{section: new})
-            if section == "run" and new.algorithm not in self.algorithms:
-                algorithms = {**self.algorithms, new.algorithm: config.section(new.algorithm)}
-                config = dataclasses.replace(config, algorithms=algorithms)
-            return config
-        return dataclasses.replace(self, algorithms={**self.algorithms, section: new})
-
-    @classmethod
-    def defaults(cls) -> "Config":
-        """Every default value (the GA on CartPole-v1), not resolved for an env."""
-        from evolve.config.sources import Sources
-        from evolve.config.validation import build
-
-        return build(Sources())

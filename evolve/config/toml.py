@@ -4,7 +4,8 @@ import dataclasses
 import math
 from typing import Any
 
-from evolve.config.sections import COMMON, Config
+from evolve.config.sections import COMMON
+from evolve.config.validation import Config
 
 
 def toml_value(value: Any) -> str:

@@ -1,13 +1,91 @@
-"""Validating raw values into a `Config`: types, ranges, cross-field checks, unknown keys."""
+"""`Config`, and validating raw values into one: types, ranges, cross-field checks, unknown keys.
+
+A `Config` holds the common sections (`sections`) and the algorithms' own (`plugins`).
+"""
 
 import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from evolve.config.plugins import algorithms
-from evolve.config.sections import COMMON, Config, check_value, show
+from evolve.config.sections import (
+    COMMON,
+    EnvSection,
+    EvaluationSection,
+    PolicySection,
+    RunSection,
+    check_value,
+    show,
+)
 from evolve.config.sources import Sources, read_toml
 from evolve.errors import UsageError
+
+
+@dataclass(frozen=True)
+class Config:
+    """A validated configuration: the common sections and the algorithms' sections.
+
+    `algorithms` holds the selected algorithm's section and any other one a source set.
+    """
+
+    run: RunSection
+    env: EnvSection
+    policy: PolicySection
+    evaluation: EvaluationSection
+    algorithms: Mapping[str, Any]
+
+    @property
+    def algorithm(self) -> Any:
+        """The settings of the selected algorithm."""
+        return self.algorithms[self.run.algorithm]
+
+    def section(self, name: str) -> Any:
+        """A section by name: a common one, or an algorithm's (its defaults if none was set)."""
+        if name in COMMON:
+            return getattr(self, name)
+        if name in self.algorithms:
+            return self.algorithms[name]
+        registered = algorithms()
+        if name not in registered:
+            known = ", ".join([*COMMON, *registered])
+            raise UsageError(f"unknown section [{name}] (known: {known})")
+        return registered[name].Settings()
+
+    def replace(self, section: str, **values: Any) -> "Config":
+        """A copy with some values of one section changed, each validated like a source's.
+
+        >>> Config.defaults().replace("ga", sigma=0.05).algorithm.sigma
+        0.05
+        >>> Config.defaults().replace("ga", sigma=-5.0)
+        Traceback (most recent call last):
+        ...
+        evolve.errors.UsageError: replace: ga.sigma = -5.0: must be >= 0.0
+        """
+        current = self.section(section)
+        cls = type(current)
+        converted = {}
+        for key, value in values.items():
+            try:
+                converted[key] = check_value(cls, section, key, value)
+            except ValueError as exc:
+                raise UsageError(f"replace: {section}.{key} = {show(value)}: {exc}") from None
+        new = dataclasses.replace(current, **converted)
+        for key, message in getattr(new, "check", lambda: [])():
+            raise UsageError(f"replace: {section}.{key} = {show(getattr(new, key))}: {message}")
+        if section in COMMON:
+            config = dataclasses.replace(self, **{section: new})
+            if section == "run" and new.algorithm not in self.algorithms:
+                algorithms = {**self.algorithms, new.algorithm: config.section(new.algorithm)}
+                config = dataclasses.replace(config, algorithms=algorithms)
+            return config
+        return dataclasses.replace(self, algorithms={**self.algorithms, section: new})
+
+    @classmethod
+    def defaults(cls) -> "Config":
+        """Every default value (the GA on CartPole-v1), not resolved for an env."""
+        return build(Sources())
 
 
 def _problem(origin: str, section: str, key: str, value: Any, message: str) -> UsageError:

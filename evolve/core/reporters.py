@@ -1,9 +1,10 @@
-"""Reporters: what sees each generation of a session, and can stop it.
+"""The reporters that come with evolve: a function of the row as a reporter, the progress line.
 
-A reporter's methods are events with no-op defaults, as in neat-python's `reporting.py`; like an
-SB3 callback, `end_generation` stops the run by returning False (the session then writes a
-checkpoint, and the outcome's reason is `STOPPED`). A plain function of the row is a reporter too
-(`as_reporter`). `ProgressLine` is the terminal's progress line.
+A reporter (`evolve.core.session.Reporter`, where the session's events are declared) has events
+with no-op defaults, as in neat-python's `reporting.py`; like an SB3 callback, `end_generation`
+stops the run by returning False (the session then writes a checkpoint, and the outcome's reason
+is `STOPPED`). A plain function of the row is a reporter too (`as_reporter`). `ProgressLine` is
+the terminal's progress line.
 
 >>> from evolve.core.reporters import as_reporter
 >>> stop_at_400 = as_reporter(lambda row: row.best < 400)  # False once best >= 400: stop
@@ -12,36 +13,11 @@ checkpoint, and the outcome's reason is `STOPPED`). A plain function of the row 
 import sys
 import time
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, TextIO
+from typing import TextIO
 
 from evolve.core.history import Row
+from evolve.core.session import Reporter, Session
 from evolve.errors import ArgumentError
-
-if TYPE_CHECKING:
-    from evolve.core.session import Outcome, Session
-
-
-class Reporter:
-    """Receives session events; every method is a no-op by default."""
-
-    def start_run(self, session: "Session") -> None:
-        """Called once the session is ready, before its first generation (also on resume)."""
-
-    def start_generation(self, generation: int) -> None:
-        """Called before a generation is asked for candidates."""
-
-    def evaluation_progress(self, generation: int, done: int, chunks: int, env_steps: int) -> None:
-        """Called as the chunks of a generation's evaluation finish (`done` of `chunks`)."""
-
-    def end_generation(self, row: Row) -> bool | None:
-        """Called once a generation's row is recorded; return False to stop the run."""
-        return None
-
-    def found_solution(self, row: Row) -> None:
-        """Called when the champion's held-out return reaches the target."""
-
-    def end_run(self, outcome: "Outcome") -> None:
-        """Called once the run has stopped, for whatever reason, its last checkpoint written."""
 
 
 class Callback(Reporter):
@@ -112,7 +88,7 @@ class ProgressLine(Reporter):
         self._clock = time.perf_counter()
         self._live = False  # a partial line is on screen
 
-    def start_run(self, session: "Session") -> None:
+    def start_run(self, session: Session) -> None:
         """Count steps per second from where the session starts (a resume's own steps)."""
         self._steps, self._clock = session.progress.env_steps, time.perf_counter()
 

@@ -8,8 +8,7 @@ from pathlib import Path
 
 from evolve.config import Config, dumps
 from evolve.core import lock, logs, rundir, selected, store
-from evolve.core.reporters import Reporter
-from evolve.core.session import Outcome, Session
+from evolve.core.session import Outcome, Reporter, Session
 from evolve.core.signals import GracefulStop
 from evolve.envs import EnvInfo
 from evolve.envs.lockstep import stepping

@@ -31,7 +31,6 @@ from evolve.core.algorithm import Algorithm, Recorded
 from evolve.core.champion import playable
 from evolve.core.checkpoint import Progress
 from evolve.core.history import CsvAppender, HistoryWriter, Row, statistics
-from evolve.core.reporters import Reporter
 from evolve.core.shaping import ranking
 from evolve.core.signals import GenerationAbandoned, GracefulStop
 from evolve.errors import RunFailure, UsageError
@@ -127,6 +126,32 @@ def generation_inputs(
         obs_stats=obs_filter is not None,
     )
     return batch, asked, seeds, options
+
+
+class Reporter:
+    """Receives the session's events; every method is a no-op by default.
+
+    The stock ones, and a function of the row as one, are in `evolve.core.reporters`.
+    """
+
+    def start_run(self, session: "Session") -> None:
+        """Called once the session is ready, before its first generation (also on resume)."""
+
+    def start_generation(self, generation: int) -> None:
+        """Called before a generation is asked for candidates."""
+
+    def evaluation_progress(self, generation: int, done: int, chunks: int, env_steps: int) -> None:
+        """Called as the chunks of a generation's evaluation finish (`done` of `chunks`)."""
+
+    def end_generation(self, row: Row) -> bool | None:
+        """Called once a generation's row is recorded; return False to stop the run."""
+        return None
+
+    def found_solution(self, row: Row) -> None:
+        """Called when the champion's held-out return reaches the target."""
+
+    def end_run(self, outcome: Outcome) -> None:
+        """Called once the run has stopped, for whatever reason, its last checkpoint written."""
 
 
 class Session:

@@ -21,7 +21,7 @@ from evolve.core.registry import Flag as _Flag
 from evolve.core.registry import Plot as _Plot
 from evolve.version import __version__
 
-TYPE_CHECKING = False  # typing itself is not imported: `import evolve` stays cheap
+TYPE_CHECKING = False  # the names below are imported on first use: `import evolve` stays cheap
 
 _ALGORITHMS.declare("ga", "evolve.algorithms.ga:GeneticAlgorithm", compare=True)
 _ALGORITHMS.declare(

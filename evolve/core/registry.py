@@ -23,7 +23,6 @@ from collections.abc import Iterator, Mapping
 from typing import NamedTuple
 
 from evolve.config import plugins
-from evolve.errors import UsageError
 
 TYPE_CHECKING = False
 if TYPE_CHECKING:
@@ -108,6 +107,8 @@ class Registry(Mapping[str, "type[Algorithm]"]):
 
     def get_class(self, name: str, origin: str = "run.algorithm") -> type[Algorithm]:
         """The class registered as `name`; `UsageError` naming the known ones otherwise."""
+        from evolve.errors import UsageError  # traceback, which it imports, is slow to import
+
         if name not in self.entries:
             raise UsageError(f"{origin}: unknown algorithm {name!r} (known: {', '.join(self)})")
         return self[name]

@@ -9,9 +9,10 @@ and an algorithm of your own can be checked the same way before you trust its ru
 It checks, on tiny budgets of CartPole-v1 (or the env you name): `ask` gives a batch its
 representation accepts, finite, and the same one until `tell`; the same seed gives the same
 candidates and another seed others; NaN (failed) candidates and all-NaN generations do not break
-it; its `state()` survives the checkpoint format (JSON metadata and arrays, no pickle) and a
-restored copy goes on exactly as the original; a run interrupted and resumed equals a run that
-never stopped, and a run on 2 worker processes equals a serial one, history and champion alike.
+it; `record()` gives only the columns and files its `records` declare; its `state()` survives
+the checkpoint format (JSON metadata and arrays, no pickle) and a restored copy goes on exactly
+as the original; a run interrupted and resumed equals a run that never stopped, and a run on 2
+worker processes equals a serial one, history and champion alike.
 A broken clause raises `ContractError` naming it, with what the algorithm's code raised, if it
 raised, as its cause.
 """
@@ -29,7 +30,7 @@ import numpy as np
 from evolve import api
 from evolve.config import Config, resolve
 from evolve.core import seeding, selected, store
-from evolve.core.algorithm import Algorithm
+from evolve.core.algorithm import Algorithm, Needs, Recorded, Records
 from evolve.core.registry import ALGORITHMS
 from evolve.core.session import generation_inputs
 from evolve.evaluation import Evaluator
@@ -141,6 +142,7 @@ def _check_units(fixture: _Fixture) -> None:
     with _clause("tell() takes failed (NaN) candidates, even a whole generation of them"):
         fixture.step(algorithm, 0, failed=slice(None, None, 2))
         fixture.step(algorithm, 1, failed=slice(None))
+    _check_record(algorithm)
     after = fixture.asked(algorithm)
     _require(
         all(np.isfinite(a).all() for row in after for a in row.values() if a.dtype.kind == "f"),
@@ -160,6 +162,21 @@ def _check_units(fixture: _Fixture) -> None:
             _same(fixture.asked(copy), fixture.asked(algorithm)),
             "a restored state() goes on exactly as the original",
         )
+
+
+def _check_record(algorithm: Algorithm) -> None:
+    """`record()` gives a `Recorded` of the columns and files its `records` declares."""
+    clause = "record() gives a Recorded of the columns and files its records declare"
+    with _clause(clause):
+        recorded = algorithm.record(0)
+    declared = algorithm.records
+    _require(
+        isinstance(declared, Records)
+        and isinstance(recorded, Recorded)
+        and set(recorded.values) <= set(declared.columns)
+        and set(recorded.rows) <= set(declared.files),
+        clause,
+    )
 
 
 def _check_center(rep: "Representation[Any]", algorithm: Algorithm) -> None:
@@ -229,6 +246,7 @@ def check_algorithm(
     """
     if not (isinstance(cls, type) and issubclass(cls, Algorithm)):
         raise ContractError(f"the class checked is an evolve.Algorithm subclass (not {cls!r})")
+    _require(isinstance(cls.needs, Needs), f"needs is a Needs (not {cls.needs!r})")
     settings_cls = getattr(cls, "Settings", None)
     _require(
         isinstance(settings_cls, type) and dataclasses.is_dataclass(settings_cls),

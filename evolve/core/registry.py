@@ -12,7 +12,7 @@ after which `--set run.algorithm=NAME` (or `evolve.make_config(overrides={"run.a
 selects it, its `Settings` dataclass is its `[NAME]` config section, and its runs checkpoint and
 resume like any other. The config, which stands below the registry, reads it through
 `evolve.config.plugins`, handed the registry here. Listing the names imports no algorithm, so the
-CLI starts at once (no numpy, no dataclasses, no typing).
+CLI starts at once (no numpy, no dataclasses).
 """
 
 from __future__ import annotations

@@ -91,7 +91,9 @@ class NEAT(Algorithm[Any]):  # its settings' dataclass is made from neat-python'
 
     name = "neat"
     Settings = NEATSettings
-    records: ClassVar[Records] = Records(("species",), {SPECIES_FILE: SPECIES_COLUMNS})
+    records: ClassVar[Records] = Records(
+        columns=("species",), files={SPECIES_FILE: SPECIES_COLUMNS}
+    )
     fixed_state_shapes: ClassVar[bool] = False  # genomes grow
     representation: CompiledGenomes
 

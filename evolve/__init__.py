@@ -20,6 +20,10 @@ _EXPORTS = {
     "resume": "evolve.api",
     "evaluate": "evolve.api",
     "plot": "evolve.api",
+    "export": "evolve.api",
+    "load_policy": "evolve.runtime.policyfile",
+    "LoadedPolicy": "evolve.runtime.policyfile",
+    "PolicyFileError": "evolve.runtime.policyfile",
     "load_run": "evolve.core.results",
     "Run": "evolve.core.results",
     "Policy": "evolve.core.results",
@@ -41,7 +45,7 @@ if TYPE_CHECKING:
     from evolve.algorithms import register
     from evolve.algorithms.base import Algorithm
     from evolve.algorithms.checker import check_algorithm
-    from evolve.api import evaluate, make_config, plot, resume, run
+    from evolve.api import evaluate, export, make_config, plot, resume, run
     from evolve.config import Config
     from evolve.config.fields import setting
     from evolve.core.history import Row
@@ -49,6 +53,7 @@ if TYPE_CHECKING:
     from evolve.core.results import Policy, Run, load_run
     from evolve.core.session import Outcome
     from evolve.errors import ArgumentError, RunFailure, UsageError
+    from evolve.runtime.policyfile import LoadedPolicy, PolicyFileError, load_policy
 
 
 def __getattr__(name: str) -> object:
@@ -68,8 +73,10 @@ __all__ = [
     "Algorithm",
     "ArgumentError",
     "Config",
+    "LoadedPolicy",
     "Outcome",
     "Policy",
+    "PolicyFileError",
     "ProgressLine",
     "Reporter",
     "Row",
@@ -79,6 +86,8 @@ __all__ = [
     "__version__",
     "check_algorithm",
     "evaluate",
+    "export",
+    "load_policy",
     "load_run",
     "make_config",
     "plot",

@@ -30,12 +30,14 @@ from evolve.core.results import Run, load_run, saved_champion, saved_config
 from evolve.errors import ArgumentError, UsageError
 
 if TYPE_CHECKING:
+    import numpy as np
     from matplotlib.figure import Figure
 
     from evolve.algorithms.base import Algorithm
     from evolve.core.signals import GracefulStop
     from evolve.envs import EnvInfo
     from evolve.evaluation import Evaluator
+    from evolve.policies.base import Actor
 
 PathLike = str | os.PathLike[str]
 ReporterLike = Reporter | Callable[[Row], bool | None]
@@ -202,52 +204,99 @@ def resume(
     return result
 
 
+def _named_env(env: str, kwargs: dict[str, Any] | None = None) -> "EnvInfo":
+    from evolve.envs import describe
+
+    try:
+        return describe(env, kwargs)
+    except UsageError as exc:
+        raise ArgumentError("env", env, str(exc)) from exc
+
+
+def _other_policy(policy: object, env: str | None) -> tuple["Actor", "EnvInfo", str, int]:
+    """The actor of a baseline's name, a policy file or a function; its env, label, step limit.
+
+    A policy file plays its run's env (keywords included) to the run's step limit; a baseline
+    or a function, the named env to its own limit (1000 steps if it has none).
+    """
+    from evolve.envs import check_saved_env
+    from evolve.policies import baselines
+    from evolve.runtime import policyfile
+
+    if isinstance(policy, (str, os.PathLike)) and Path(policy).suffix == ".npz":
+        try:
+            policy = policyfile.load_policy(policy)
+        except policyfile.PolicyFileError as exc:
+            raise UsageError(str(exc)) from None
+    if isinstance(policy, str):
+        info = _named_env(env or "CartPole-v1")
+        steps = info.max_episode_steps or 1000
+        return baselines.baseline(policy, info), info, f"baseline {policy}", steps
+    if not callable(policy):
+        raise ArgumentError("policy", policy, "must be a baseline's name, a .npz or a callable")
+    loaded = policy if isinstance(policy, policyfile.LoadedPolicy) else None
+    if loaded is not None and env is not None and env != loaded.env:
+        raise ArgumentError("env", env, f"the policy file was evolved on {loaded.env}")
+    if env is None and loaded is None:
+        raise ArgumentError("env", env, "must name the env a callable policy plays")
+    if loaded is not None:
+        check_saved_env(loaded.env, str(loaded.path), saved="policy file")
+        info = _named_env(loaded.env, loaded.env_kwargs)
+        label, steps = f"policy file {loaded.path}", loaded.max_episode_steps
+    else:
+        info = _named_env(str(env))
+        label = f"policy {getattr(policy, '__name__', type(policy).__name__)}"
+        steps = info.max_episode_steps or 1000
+    return baselines.FunctionActor(policy, label), info, label, steps
+
+
 def evaluate(
     run: "Run | PathLike | None" = None,
     *,
-    policy: str | None = None,
+    policy: "str | Callable[[Any], Any] | None" = None,
     env: str | None = None,
     episodes: int = 100,
     seed: int = 0,
+    episode_returns: bool = False,
 ) -> dict[str, Any]:
-    """Play a run's champion (or a named baseline policy) greedily on fresh seeded episodes.
+    """Play a run's champion (or another policy) greedily on fresh seeded episodes.
 
     Args:
         run: the run, or its directory (or None, with `policy`).
-        policy: a baseline policy's name instead of a run (`basic`: CartPole's classic rule).
-        env: the env (default: the run's; CartPole-v1 for a baseline); must be the run's.
+        policy: instead of a run, a baseline policy's name (`basic`: CartPole's classic rule), a
+            policy file (`.npz`, see `evolve.load_policy`), or any function of a batch of raw
+            observations `(n, obs_dim)` returning their `n` actions (as SB3's
+            `evaluate_policy` plays a model).
+        env: the env (default: the run's or the policy file's; CartPole-v1 for a baseline;
+            needed for a function); must be the run's or the policy file's.
         episodes: how many episodes.
         seed: picks the episodes (`evolve.core.seeding.evaluate_episode_seeds`).
+        episode_returns: add `returns`, the list of each episode's return (as SB3's
+            `return_episode_rewards`).
 
     Returns:
         What `evolve evaluate --json` prints: `env`, `policy`, `episodes`, `seed`, `mean`,
-        `std`, `min`, `max`, `threshold` and `solved` (the mean reaches the env's threshold).
+        `std`, `min`, `max`, `threshold` and `solved` (the mean reaches the env's threshold);
+        and `returns` with `episode_returns`.
     """
     import numpy as np
 
     from evolve.core import seeding
-    from evolve.envs import describe, import_env_module, lockstep
+    from evolve.envs import import_env_module, lockstep
     from evolve.evaluation.rollout import play
-    from evolve.policies import baselines
-    from evolve.policies.base import Actor
+    from evolve.policies.baselines import FunctionActor
 
     episodes = argument("episodes", episodes, int, low=1)
     seed = argument("seed", seed, int, low=0)
-    for parameter, value in (("policy", policy), ("env", env)):
-        if value is not None:
-            argument(parameter, value, str)
+    episode_returns = argument("episode_returns", episode_returns, bool)
+    if env is not None:
+        argument("env", env, str)
     if (run is None) == (policy is None):
         raise UsageError("evaluate takes a run or a policy= (one of them)")
-    obs_filter = None
+    obs_filter: Callable[[np.ndarray], np.ndarray] | None
     if run is None:
-        env_id = env or "CartPole-v1"
-        try:
-            info = describe(env_id)
-        except UsageError as exc:
-            raise ArgumentError("env", env_id, str(exc)) from exc
-        actor: Actor = baselines.baseline(str(policy), info)
-        max_steps = info.max_episode_steps or 1000
-        label = f"baseline {policy}"
+        actor, info, label, max_steps = _other_policy(policy, env)
+        obs_filter = _unfiltered if isinstance(actor, FunctionActor) else None
     else:
         run_dir = _run_dir(run)
         if env is not None:  # named by the user: its module may be imported
@@ -270,7 +319,7 @@ def evaluate(
     if not all(map(math.isfinite, stats.values())):  # finite returns whose sum is not
         raise UsageError(f"{label} failed on {info.id}: its returns overflow ({stats})")
     threshold = info.reward_threshold
-    return {
+    result = {
         "env": info.id,
         "policy": label,
         "episodes": episodes,
@@ -279,6 +328,27 @@ def evaluate(
         "threshold": threshold,
         "solved": bool(threshold is not None and stats["mean"] >= threshold),
     }
+    return {**result, "returns": returns.tolist()} if episode_returns else result
+
+
+def _unfiltered(observations: "np.ndarray") -> "np.ndarray":
+    """Observations as the env gives them: what a function of observations is handed."""
+    return observations
+
+
+def export(run: "Run | PathLike", out: PathLike) -> dict[str, Any]:
+    """Write a run's champion as a policy file (`.npz`), which `load_policy` runs with numpy alone.
+
+    Args:
+        run: the run, or its directory.
+        out: the file to write (atomically; its folder is made if needed).
+
+    Returns:
+        The file's metadata (see `evolve.runtime.policyfile`).
+    """
+    from evolve.core import export as exporting
+
+    return exporting.write(_run_dir(run), _path("out", out))
 
 
 def open_evaluator(config: Config, **evaluation: Any) -> "Evaluator":
@@ -336,6 +406,7 @@ __all__ = [
     "add_overrides",
     "config_from_sources",
     "evaluate",
+    "export",
     "load_run",
     "load_source",
     "make_config",

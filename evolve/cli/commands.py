@@ -1,4 +1,4 @@
-"""The `run`, `resume`, `evaluate`, `list` and `compare` commands: thin layers over `evolve.api`."""
+"""The `run`, `resume`, `evaluate`, `export`, `list` and `compare` commands: thin layers over `evolve.api`."""
 
 import argparse
 import json
@@ -123,6 +123,20 @@ def evaluate(args: argparse.Namespace) -> int:
         f"{result['env']}, {result['policy']}: {result['episodes']} episodes, mean "
         f"{result['mean']:.2f} +- {result['std']:.2f}, min {result['min']:.2f}, max "
         f"{result['max']:.2f}; {verdict}"
+    )
+    return 0
+
+
+def export(args: argparse.Namespace) -> int:
+    """`evolve export`."""
+    trust_env_module(args)
+    out = Path(args.out) if args.out else Path(f"{args.name}.npz")
+    meta = api.export(Path(args.dir) / args.name, out)
+    network, champion = meta["network"], meta["champion"]
+    print(
+        f"wrote {out}: {network['kind']} champion of {args.name} (generation "
+        f"{champion['generation']}, fitness {champion['fitness']:.2f}) on {meta['env']}"
+        + ("" if out.suffix.lower() == ".onnx" else "; load it with evolve.load_policy")
     )
     return 0
 

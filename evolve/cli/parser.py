@@ -40,6 +40,7 @@ HANDLERS = {
     "run": "evolve.cli.commands:run",
     "resume": "evolve.cli.commands:resume",
     "evaluate": "evolve.cli.commands:evaluate",
+    "export": "evolve.cli.commands:export",
     "list": "evolve.cli.commands:listing",
     "compare": "evolve.cli.commands:compare",
     "plot": "evolve.cli.plot:plot",
@@ -116,13 +117,30 @@ def _other_parsers(commands: argparse._SubParsersAction[Any]) -> None:
         "evaluate", help="play a run's champion (or a baseline) on fresh episodes"
     )
     ev.add_argument("name", nargs="?", help="run name, or the path of its directory")
-    ev.add_argument("--policy", help="a named baseline policy instead of a run (basic)")
+    ev.add_argument(
+        "--policy", help="instead of a run: a named baseline (basic) or a policy file (.npz)"
+    )
     ev.add_argument("--env", help="env id (default: the run's env)")
     ev.add_argument("--episodes", type=int, default=100)
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     _env_module_flag(ev)
     ev.add_argument("--dir", default="populations", help="populations directory")
+
+    export = commands.add_parser(
+        "export",
+        help="write a run's champion as one policy file that runs with numpy alone",
+        description="Write the champion as one .npz (network, head, action bounds, observation "
+        "filter, env id), loaded with evolve.load_policy(FILE), which needs numpy only.",
+    )
+    export.add_argument("name", metavar="NAME", help="run name, or the path of its directory")
+    export.add_argument(
+        "--out",
+        metavar="FILE",
+        help="policy file: .npz, or .onnx for an MLP (the [onnx] extra); default NAME.npz",
+    )
+    _env_module_flag(export)
+    export.add_argument("--dir", default="populations", help="populations directory")
 
     resume = commands.add_parser("resume", help="continue a saved run from its newest checkpoint")
     resume.add_argument("name", help="run name, or the path of its directory")

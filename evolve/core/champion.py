@@ -29,11 +29,15 @@ class Champion:
         actor: a greedy actor of one individual.
         obs_filter: what it sees of an observation (None: the observation itself).
         meta: its record: `generation`, `fitness`, `eval_return`, `env`, `algorithm`.
+        representation: the run's, of which `batch` holds the champion alone.
+        batch: the champion as a batch of one.
     """
 
     actor: Actor
     obs_filter: ObsFilter | None
     meta: dict[str, Any]
+    representation: Representation[Any]
+    batch: Any
 
     def act(self, obs: np.ndarray, step: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """Greedy actions `(n, ...)` for raw observations `(n, obs_dim)`, and which are finite.
@@ -89,6 +93,7 @@ def load(run_dir: Path, setup: "Setup", normalizes: bool) -> Champion:
     filter_dim = setup.info.obs_dim if normalizes else None
     try:
         batch, obs_filter = playable(arrays, setup.representation, filter_dim)
-        return Champion(setup.representation.actor(batch), obs_filter, meta)
+        actor = setup.representation.actor(batch)
+        return Champion(actor, obs_filter, meta, setup.representation, batch)
     except (KeyError, ValueError, TypeError, IndexError) as exc:  # arrays that are not its layout
         raise store.CorruptFile(f"{run_dir / rundir.CHAMPION_FILE}: {exc}") from exc

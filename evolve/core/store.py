@@ -32,7 +32,7 @@ import numpy as np
 
 from evolve.core import safe_files
 from evolve.core.rundir import CHAMPION_FILE
-from evolve.errors import UsageError
+from evolve.errors import ArgumentError, UsageError
 
 FORMAT_VERSION = 1
 MAX_BYTES = 1 << 30
@@ -73,6 +73,19 @@ def write_output(path: Path, data: bytes) -> None:
     umask = os.umask(0o022)  # reading the umask means setting it; put back at once
     os.umask(umask)
     atomic_write(path, data, mode=0o666 & ~umask)
+
+
+def write_out(out: Path, data: bytes) -> None:
+    """Write an output file (its folder made if needed) atomically: never left half-written.
+
+    Raises:
+        ArgumentError: it cannot be written (no permission, a full disk, a file-size limit).
+    """
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_output(out, data)
+    except OSError as exc:
+        raise ArgumentError("out", out, f"cannot write: {exc.strerror or exc}") from exc
 
 
 def fsync_directory(directory: Path) -> None:

@@ -122,8 +122,8 @@ def import_env_module(env_id: str) -> None:
         import_module(env_id.split(":", 1)[0])
 
 
-def check_saved_env(env_id: str, run: str) -> None:
-    """Refuse a saved run's `module:Id` env whose module the user has not imported.
+def check_saved_env(env_id: str, run: str, saved: str = "run") -> None:
+    """Refuse a saved run's (or policy file's) `module:Id` env whose module is not imported.
 
     A run directory is data: a planted `config.toml` naming `payload:CartPole-v1` beside a
     planted `payload.py` must not run it. Its module is imported only when the user names it
@@ -133,7 +133,7 @@ def check_saved_env(env_id: str, run: str) -> None:
     module = env_id.split(":", 1)[0] if ":" in env_id else None
     if module is not None and module not in sys.modules:
         raise UsageError(
-            f"run {run}: its env {env_id} needs module {module!r}, which evolve imports only "
+            f"{saved} {run}: its env {env_id} needs module {module!r}, which evolve imports only "
             f"when you name it: add --env-module {module} (in Python: import {module} first)"
         )
 

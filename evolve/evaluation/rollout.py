@@ -11,14 +11,14 @@ observation filter, the policy sees (and a recording keeps) filtered observation
 (float64 for an env whose space is float64) until the filter or the policy's float32 input.
 """
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from evolve.envs.lockstep import Lockstep
 from evolve.policies.base import Actor
-from evolve.policies.normalization import Moments, ObsFilter, merged
+from evolve.policies.normalization import Moments, merged
 
 Seeds = Sequence[int] | np.ndarray
 """Env reset seeds: E shared by every individual, or a `(P, E)` array, each individual's own."""
@@ -167,7 +167,7 @@ def play(
     lockstep: Lockstep,
     seeds: Seeds,
     record: bool = False,
-    obs_filter: ObsFilter | None = None,
+    obs_filter: Callable[[np.ndarray], np.ndarray] | None = None,
     obs_stats: bool = False,
 ) -> Episodes:
     """Play `len(seeds)` episodes for each of the actor's individuals, all in lockstep.
@@ -178,7 +178,8 @@ def play(
         seeds: one reset seed per episode, the same for every individual; or a `(P, E)` array,
             each individual's own.
         record: keep every step's observation, action and reward (for policy gradients).
-        obs_filter: what the policies see of each observation (None: the observation itself).
+        obs_filter: what the policies see of each observation, e.g. an `ObsFilter` (None: the
+            observation itself, as float32).
         obs_stats: sum up the raw observations each individual's policy saw (`Moments`).
 
     """
@@ -191,7 +192,7 @@ def _play(
     lockstep: Lockstep,
     seeds: Seeds,
     record: bool,
-    obs_filter: ObsFilter | None,
+    obs_filter: Callable[[np.ndarray], np.ndarray] | None,
     obs_stats: bool,
 ) -> Episodes:
     if isinstance(seeds, np.ndarray) and seeds.ndim == 2:

@@ -66,3 +66,10 @@ class Representation(Protocol[B]):
         layout, of finite values.
         """
         ...
+
+    def describe(self, batch: B) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """Candidate 0 of a batch as a policy file's `network` and `head`, and their arrays.
+
+        See `evolve.runtime.policyfile`, which runs them with numpy alone.
+        """
+        ...

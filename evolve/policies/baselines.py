@@ -1,10 +1,18 @@
-"""Hand-written baseline policies, named for `evolve evaluate --policy NAME`."""
+"""Policies that are not a run's champion: named baselines, and any function of observations.
+
+`evolve evaluate --policy NAME` plays a named baseline; `evolve.evaluate(policy=f)` plays a
+function `f` of a batch of raw observations `(n, obs_dim)` returning their `n` actions, such as
+a loaded policy file (`evolve.load_policy`).
+"""
+
+from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from evolve.envs import EnvInfo, registry_id
-from evolve.errors import ArgumentError
+from evolve.errors import ArgumentError, UsageError
 
 CARTPOLE_ENTRY = "gymnasium.envs.classic_control.cartpole:CartPoleEnv"
 
@@ -35,3 +43,32 @@ def baseline(name: str, info: EnvInfo) -> BasicCartPole:
     if gym.spec(registry_id(info.id)).entry_point != CARTPOLE_ENTRY:
         raise ArgumentError("policy", name, f"the basic policy plays CartPole only, not {info.id}")
     return BASELINES[name]()
+
+
+class FunctionActor:
+    """A function of a batch of raw observations as an actor of one individual."""
+
+    n = 1
+
+    def __init__(self, policy: Callable[[np.ndarray], Any], label: str) -> None:
+        self.policy = policy
+        self.label = label
+
+    def act(self, obs: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """The function's actions for the `(1, E, obs_dim)` observations, and which are finite."""
+        episodes = obs.shape[1]
+        actions = np.asarray(self.policy(obs[0]))
+        if actions.ndim == 0 or actions.shape[0] != episodes:
+            raise UsageError(
+                f"{self.label} returned actions shaped {actions.shape} for {episodes} "
+                f"observations: it must return one action per observation of a batch"
+            )
+        if actions.dtype.kind in "fc":
+            finite = np.isfinite(actions.reshape(episodes, -1)).all(axis=1)
+        else:
+            finite = np.ones(episodes, dtype=bool)
+        return actions[None], finite[None]
+
+    def subset(self, rows: np.ndarray) -> "FunctionActor":
+        """The same function (an actor of one individual keeps it while any episode runs)."""
+        return self

@@ -12,6 +12,10 @@ import gymnasium as gym
 import numpy as np
 
 from evolve.policies import noise
+from evolve.runtime import heads
+
+Description = tuple[dict[str, Any], dict[str, np.ndarray]]
+"""A head as a policy file holds it: its JSON record (`kind` and numbers), and its arrays."""
 
 
 class ActionHead:
@@ -27,6 +31,10 @@ class ActionHead:
         """A sampled action; the noise is a function of (key, counters) only."""
         raise NotImplementedError
 
+    def describe(self) -> Description:
+        """The head for a policy file (`evolve.runtime.policyfile` reads it)."""
+        raise NotImplementedError
+
 
 class BinaryHead(ActionHead):
     """Discrete(2): one sigmoid unit giving the probability of the first action (the CartPole classic)."""
@@ -38,7 +46,11 @@ class BinaryHead(ActionHead):
 
     def greedy(self, z: np.ndarray) -> np.ndarray:
         """First action when its probability sigmoid(z) >= 0.5, i.e. z >= 0."""
-        return np.subtract(self.start + 1, z[..., 0] >= 0, dtype=np.int64)
+        return heads.binary(z, self.start, 0.0)
+
+    def describe(self) -> Description:
+        """A binary head at threshold 0."""
+        return {"kind": "binary", "start": self.start, "threshold": 0.0}, {}
 
     def sample(self, z: np.ndarray, key: int, counters: tuple[np.ndarray, ...]) -> np.ndarray:
         """First action with probability sigmoid(z)."""
@@ -56,8 +68,11 @@ class CategoricalHead(ActionHead):
 
     def greedy(self, z: np.ndarray) -> np.ndarray:
         """The arg-max output."""
-        index = np.argmax(z, axis=-1).astype(np.int64, copy=False)
-        return index + self.start if self.start else index
+        return heads.categorical(z, self.start)
+
+    def describe(self) -> Description:
+        """An arg-max head."""
+        return {"kind": "categorical", "start": self.start, "n": self.n_outputs}, {}
 
     def sample(self, z: np.ndarray, key: int, counters: tuple[np.ndarray, ...]) -> np.ndarray:
         """Inverse-CDF sampling of the softmax."""
@@ -87,16 +102,8 @@ class BoxHead(ActionHead):
     def _scale(self, z: np.ndarray) -> np.ndarray:
         """Actions low + (tanh(z) + 1) / 2 * (high - low), or clip(z, low, high); float32."""
         if not self.squash:
-            return np.clip(z, self.low, self.high).astype(np.float32, copy=False)
-        if z.dtype != np.float32:
-            squashed = (np.tanh(z) + np.float32(1.0)) * np.float32(0.5)
-            return (self.low + squashed * self._range).astype(np.float32)
-        out = np.tanh(z)
-        out += np.float32(1.0)
-        out *= np.float32(0.5)
-        out *= self._range
-        out += self.low
-        return out
+            return heads.clipped_box(z, self.low, self.high)
+        return heads.squashed_box(z, self.low, self._range)
 
     def greedy(self, z: np.ndarray) -> np.ndarray:
         """tanh(z) scaled from [-1, 1] to [low, high], or z clipped to them."""
@@ -107,6 +114,11 @@ class BoxHead(ActionHead):
         dims = np.arange(self.n_outputs).reshape((1,) * z[..., 0].ndim + (-1,))
         eps = noise.normal(key, *(c[..., None] for c in counters), dims)
         return self._scale((z + self.std * eps).astype(np.float32))
+
+    def describe(self) -> Description:
+        """A tanh-squashed or clipped box head, with its float32 bounds."""
+        kind = "squashed_box" if self.squash else "clipped_box"
+        return {"kind": kind}, {"action_low": self.low, "action_high": self.high}
 
 
 def for_space(

@@ -8,33 +8,15 @@ evaluated in, which keeps results bit-identical across worker counts (BLAS resul
 the shape of a product, never with the number of products stacked).
 """
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from evolve.policies.heads import ActionHead
+from evolve.runtime import mlp
+from evolve.runtime.mlp import ACTIVATIONS, Layer
 
-
-def _elu(x: np.ndarray) -> np.ndarray:
-    return np.where(x > 0, x, np.expm1(np.minimum(x, 0)))
-
-
-def _relu(x: np.ndarray) -> np.ndarray:
-    return np.maximum(x, 0)
-
-
-ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
-    "tanh": np.tanh,
-    "elu": _elu,
-    "relu": _relu,
-}
-
-# The activations that are one ufunc, applied in place in the forward pass (same values).
-_IN_PLACE: dict[str, np.ufunc] = {"tanh": np.tanh}
-
-
-Layer = tuple[np.ndarray, np.ndarray]
+__all__ = ["ACTIVATIONS", "MLPActor", "MLPLayout"]
 
 
 @dataclass(frozen=True)
@@ -67,18 +49,7 @@ class MLPLayout:
 
     def outputs(self, layers: list[Layer], obs: np.ndarray) -> np.ndarray:
         """Network outputs `(P, E, n_outputs)` for observations `(P, E, obs_dim)`."""
-        act = _IN_PLACE.get(self.activation)
-        h = np.ascontiguousarray(obs, dtype=np.float32)
-        last = len(layers) - 1
-        for k, (w, b) in enumerate(layers):
-            h = np.matmul(h, w)
-            h += b
-            if k < last:
-                if act is None:
-                    h = ACTIVATIONS[self.activation](h)
-                else:
-                    act(h, out=h)
-        return h
+        return mlp.outputs(layers, self.activation, obs)
 
 
 class MLPActor:

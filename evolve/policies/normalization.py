@@ -30,6 +30,7 @@ from typing import ClassVar
 import numpy as np
 
 from evolve import invariants
+from evolve.runtime.observations import normalized
 
 MIN_STD = 1e-7
 """Below this std a coordinate is treated as constant and filtered to 0, as ARS's filter does
@@ -91,10 +92,7 @@ class ObsFilter:
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """The filtered observations (float32, a new array)."""
-        z = (obs.astype(self.mean.dtype, copy=False) - self.mean) / self.std
-        if self.clip > 0:
-            np.clip(z, -self.clip, self.clip, out=z)
-        return z.astype(np.float32, copy=False)
+        return normalized(obs, self.mean, self.std, self.clip)
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """The filter as champion-file arrays."""

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from evolve.policies import heads
+from evolve.policies.heads import Description
 from evolve.policies.mlp import MLPActor, MLPLayout
 
 if TYPE_CHECKING:
@@ -69,3 +70,12 @@ class ParameterVectors:
         if not np.isfinite(params).all():
             raise ValueError(f"params holds {params[~np.isfinite(params)][0]}: must be finite")
         return params[None]
+
+    def describe(self, batch: np.ndarray) -> Description:
+        """Row 0 of a batch as a policy file's network and head (`evolve.runtime.policyfile`)."""
+        layout = self.layout
+        head, arrays = layout.head.describe()
+        network = {"kind": "mlp", "sizes": list(layout.sizes), "activation": layout.activation}
+        for k, (w, b) in enumerate(layout.unflatten(batch[:1])):
+            arrays[f"weight_{k}"], arrays[f"bias_{k}"] = w[0], b[0, 0]
+        return {"network": network, "head": head}, arrays

@@ -23,10 +23,10 @@ from evolve import config, envs
 from evolve.config.fields import argument
 from evolve.core import rundir, seeding
 from evolve.core.results import saved_champion, saved_config
+from evolve.core.store import write_out
 from evolve.envs import EnvInfo, checks
 from evolve.errors import ArgumentError, EnvFault, UsageError
 from evolve.viz import headless
-from evolve.viz.style import write_out
 
 HEADER = 60  # pixels of the two-line text strip above each frame
 HOLD_SECONDS = 1.5  # how long the last frame stays before the GIF loops

@@ -16,7 +16,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-from evolve.core import store
+from evolve.core.store import write_out
 from evolve.errors import ArgumentError
 
 FORMATS = (".png", ".svg", ".pdf")
@@ -93,19 +93,6 @@ def save(fig: Figure, path: str | os.PathLike[str]) -> Path:
     fig.savefig(buffer, format=suffix[1:], dpi=PNG_DPI, metadata=_metadata(suffix))
     write_out(out, buffer.getvalue())
     return out
-
-
-def write_out(out: Path, data: bytes) -> None:
-    """Write an output file (its folder made if needed) atomically: never left half-written.
-
-    Raises:
-        ArgumentError: it cannot be written (no permission, a full disk, a file-size limit).
-    """
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        store.write_output(out, data)
-    except OSError as exc:
-        raise ArgumentError("out", out, f"cannot write: {exc.strerror or exc}") from exc
 
 
 def _metadata(suffix: str) -> dict[str, Any]:

@@ -1,42 +1,14 @@
-"""neat-python's built-in activation and aggregation functions, as numpy array operations.
+"""neat-python's built-in functions: their numpy versions (`evolve.runtime.neat`) and their codes.
 
-Semantics are neat-python 2.0's, in float64 like its Python floats:
-
-- only enabled connections count, and only nodes an output needs are evaluated
-  (`neat.graphs.feed_forward_layers`); links are aggregated in the genome's connection order;
-- a node outputs `activation(bias + response * aggregation([value(i) * w for (i, w) in links]))`;
-- a needed node without enabled incoming links (a "bias neuron") aggregates the empty list:
-  0 for sum, 1 for product, 0.0 for max, min, maxabs, median and mean;
-- an output that is never evaluated (possible only in a cyclic genome) reads 0.0;
-- clamps follow Python's `max(lo, min(hi, z))`, which maps NaN to `hi`.
-
-Where `activate` would raise `OverflowError` (a `square` or `cube` activation overflowing), the
-outputs of that genome and observation are NaN, so a rollout marks the individual failed.
-
-Results agree with neat-python within a few ulps of its elementary functions (numpy's `exp`,
-`tanh`, ... may round differently from `math`'s). Known departures: the median of inputs that
-include NaN follows numpy's sort (NaN last) rather than Python's, and Python 3.12+ sums floats
-with compensation where these networks (like Python 3.11) add left to right. Only neat-python's
-built-in activation and aggregation functions compile; recurrent genomes are refused.
+The numpy operations live in `evolve.runtime`, where a policy file's NEAT network runs without
+neat-python; here each of neat-python's own functions is mapped to its index in
+`ACTIVATION_NAMES` or `AGGREGATION_NAMES`, the code a compiled genome stores.
 """
-
-import functools
-from collections.abc import Callable
 
 import neat.activations
 import neat.aggregations
-import numpy as np
 
-Array = np.ndarray
-
-ACTIVATION_NAMES = tuple(
-    "sigmoid tanh sin gauss relu elu lelu selu softplus identity clamped inv log exp abs hat "
-    "square cube".split()
-)
-"""neat-python's built-in activations; a compiled genome stores indices into this tuple."""
-
-AGGREGATION_NAMES = ("product", "sum", "max", "min", "maxabs", "median", "mean")
-"""neat-python's built-in aggregations; a compiled genome stores indices into this tuple."""
+from evolve.runtime.neat import ACTIVATION_NAMES, AGGREGATION_NAMES
 
 ACTIVATION_CODES = {
     getattr(neat.activations, f"{name}_activation"): code
@@ -47,140 +19,4 @@ AGGREGATION_CODES = {
     for code, name in enumerate(AGGREGATION_NAMES)
 }
 
-OVERFLOWING = ("square", "cube")  # where Python's ** raises OverflowError
-OVERFLOWING_CODES = [ACTIVATION_NAMES.index(name) for name in OVERFLOWING]
-
-CONSTANT_COLUMNS = 2  # value columns 0 and 1 hold the constants 0.0 and 1.0 (padding for links)
-
-
-def _clamp(z: Array, lo: float, hi: float, out: Array | None = None) -> Array:
-    """Python's `max(lo, min(hi, z))`, NaN included (it becomes `hi`), for nonzero `lo` and `hi`.
-
-    `fmin` and `fmax` return their non-NaN operand; with nonzero bounds no signed zero is at stake.
-    """
-    z = np.fmin(z, hi, out=out)
-    return np.fmax(z, lo, out=z)
-
-
-def _hat(v: Array) -> Array:
-    """Python's `max(0.0, v)`."""
-    return np.where(v > 0.0, v, 0.0)
-
-
-_SELU_LAMBDA = 1.0507009873554804934193349852946
-_SELU_LAMBDA_ALPHA = _SELU_LAMBDA * 1.6732632423543772848170429916717
-
-
-def _constant(value: float) -> Array:
-    """A read-only 0-d float64 array: ufuncs take one faster than a Python float."""
-    array = np.array(value)
-    array.flags.writeable = False
-    return array
-
-
-_MINUS_FIVE, _MINUS_SIXTY, _SIXTY, _ONE = (_constant(v) for v in (-5.0, -60.0, 60.0, 1.0))
-
-
-def _sigmoid(z: Array) -> Array:
-    """`1.0 / (1.0 + exp(-clamp(5.0 * z, -60.0, 60.0)))` computed over z (the common case).
-
-    The exponent is `-5.0 * z` clamped with NaN going to -60.0: the same value, as the bounds are
-    symmetric and negation is exact, in one operation fewer.
-    """
-    np.multiply(_MINUS_FIVE, z, out=z)
-    np.fmin(np.fmax(z, _MINUS_SIXTY, out=z), _SIXTY, out=z)
-    np.exp(z, out=z)
-    return np.divide(_ONE, np.add(_ONE, z, out=z), out=z)
-
-
-def _tanh(z: Array) -> Array:
-    """`tanh(clamp(2.5 * z, -60.0, 60.0))` computed over z."""
-    return np.tanh(_clamp(np.multiply(2.5, z, out=z), -60.0, 60.0, out=z), out=z)
-
-
-# Mirrors of neat/activations.py, the same arithmetic. Each returns activation(z) and may
-# overwrite z with it; square and cube leave z intact (`_Program` checks them for overflow).
-ACTIVATIONS: dict[str, Callable[[Array], Array]] = {
-    "sigmoid": _sigmoid,
-    "tanh": _tanh,
-    "sin": lambda z: np.sin(_clamp(5.0 * z, -60.0, 60.0)),
-    "gauss": lambda z: np.exp(-5.0 * np.square(_clamp(z, -3.4, 3.4))),
-    "relu": lambda z: np.where(z > 0.0, z, 0.0),
-    "elu": lambda z: np.where(z > 0.0, z, np.exp(np.minimum(z, 0.0)) - 1),
-    "lelu": lambda z: np.where(z > 0.0, z, 0.005 * z),
-    "selu": lambda z: np.where(
-        z > 0.0, _SELU_LAMBDA * z, _SELU_LAMBDA_ALPHA * (np.exp(np.minimum(z, 0.0)) - 1)
-    ),
-    "softplus": lambda z: 0.2 * np.log(1 + np.exp(_clamp(5.0 * z, -60.0, 60.0))),
-    "identity": lambda z: z,
-    "clamped": lambda z: _clamp(z, -1.0, 1.0),
-    "inv": lambda z: np.where(z == 0.0, 0.0, 1.0 / z),  # 1/0 raises in Python; neat returns 0
-    "log": lambda z: np.log(np.where(z > 1e-7, z, 1e-7)),
-    "exp": lambda z: np.exp(_clamp(z, -60.0, 60.0)),
-    "abs": np.abs,
-    "hat": lambda z: _hat(1 - np.abs(z)),
-    "square": np.square,
-    "cube": lambda z: np.power(z, 3.0),
-}
-
-
-def _same(x: Array) -> Array:
-    """The identity, as the key of plain max and min."""
-    return x
-
-
-def _extreme(terms: Array, count: Array, key: Callable[[Array], Array], larger: bool) -> Array:
-    """Python's `max(x, key=key)` (or `min`): the first term whose key beats all earlier ones."""
-    best, best_key = terms[0], key(terms[0])
-    for k in range(1, len(terms)):
-        term_key = key(terms[k])
-        beats = term_key > best_key if larger else term_key < best_key
-        take = (k < count) & beats
-        best, best_key = np.where(take, terms[k], best), np.where(take, term_key, best_key)
-    return best
-
-
-def _sum(terms: Array, count: Array, out: Array) -> None:
-    """Python's sum: 0 + x0 + x1 + ... left to right (padding adds +0.0)."""
-    if out.size == 1:  # numpy reduces (K, 1, 1) terms along K, pairwise: not left to right
-        np.copyto(out, functools.reduce(np.add, terms, 0.0))
-    else:  # the rows of terms are added elementwise, in order
-        np.add.reduce(terms, axis=0, out=out, initial=0.0)
-
-
-def _product(terms: Array, count: Array, out: Array) -> None:
-    """functools.reduce(mul, x, 1.0): 1.0 * x0 * x1 ... left to right (padding: * 1.0)."""
-    np.multiply.reduce(terms, axis=0, out=out)
-
-
-def _mean(terms: Array, count: Array, out: Array) -> None:
-    """The sum over the count (neat's mean), 0.0 for no links."""
-    _sum(terms, count, out)
-    np.copyto(out, np.where(count > 0, out / np.maximum(count, 1), 0.0))
-
-
-def _median(terms: Array, count: Array) -> Array:
-    # neat's median2: the middle term, the mean of the two middle ones for an even count.
-    live = np.arange(len(terms))[:, None, None] < count
-    # Padding is NaN, which sorts after every real term, NaN included: the middle terms do not
-    # depend on how many links the genomes stacked with this one have.
-    # A stable sort, too: an unstable one orders -0.0 and 0.0 by the length of the lane.
-    ordered = np.sort(np.where(live, terms, np.nan), axis=0, kind="stable")
-    nodes = np.arange(terms.shape[1])
-    low = ordered[(count[:, 0] - 1) // 2, nodes]
-    high = ordered[count[:, 0] // 2, nodes]
-    return np.where(count % 2 == 1, low, (low + high) / 2.0)
-
-
-# Mirrors of neat/aggregations.py on `terms` (K, m, E): K links (padded) of m nodes, with `count`
-# (m, 1) real links per node. Each writes the aggregate into `out` (m, E) and may overwrite
-# `terms`. An empty list gives 0.0 (product: 1.0, sum: 0).
-AGGREGATIONS: dict[str, Callable[[Array, Array, Array], object]] = {
-    "product": _product,
-    "sum": _sum,
-    "max": lambda t, c, out: np.copyto(out, np.where(c > 0, _extreme(t, c, _same, True), 0.0)),
-    "min": lambda t, c, out: np.copyto(out, np.where(c > 0, _extreme(t, c, _same, False), 0.0)),
-    "maxabs": lambda t, c, out: np.copyto(out, np.where(c > 0, _extreme(t, c, np.abs, True), 0.0)),
-    "median": lambda t, c, out: np.copyto(out, np.where(c > 0, _median(t, c), 0.0)),
-    "mean": _mean,
-}
+__all__ = ["ACTIVATION_CODES", "ACTIVATION_NAMES", "AGGREGATION_CODES", "AGGREGATION_NAMES"]

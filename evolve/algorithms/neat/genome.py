@@ -14,21 +14,12 @@ from typing import Any
 import numpy as np
 from neat.graphs import feed_forward_layers
 
-from evolve.algorithms.neat.functions import (
-    ACTIVATION_CODES,
-    ACTIVATION_NAMES,
-    AGGREGATION_CODES,
-    AGGREGATION_NAMES,
-    CONSTANT_COLUMNS,
-)
+from evolve.algorithms.neat.functions import ACTIVATION_CODES, AGGREGATION_CODES
+from evolve.runtime.neat import CONSTANT_COLUMNS, check_network
+from evolve.runtime.neat import DTYPES as _DTYPES
+from evolve.runtime.neat import FIELDS as _FIELDS
 
 Array = np.ndarray
-
-_FIELDS = tuple(
-    "node_key layer activation aggregation bias response link_ptr link_src link_weight "
-    "output_col".split()
-)
-_DTYPES = {"bias": np.float64, "response": np.float64, "link_weight": np.float64}  # others int64
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,41 +62,7 @@ class CompiledGenome:
 
         `from_arrays` validates what it loads; `compile_genome`'s output is valid by construction.
         """
-        n = len(self.node_key)
-        for name in _FIELDS:
-            value, dtype = getattr(self, name), _DTYPES.get(name, np.int64)
-            if not isinstance(value, np.ndarray) or value.ndim != 1 or value.dtype != dtype:
-                raise ValueError(f"compiled genome: {name} must be a 1-d {dtype.__name__} array")
-        for name in _DTYPES:
-            if not np.isfinite(getattr(self, name)).all():
-                raise ValueError(f"compiled genome: {name} must be finite")
-        sizes = {len(getattr(self, f)) for f in ("layer", "activation", "aggregation", "bias")}
-        if sizes | {len(self.response)} != {n} or len(self.link_ptr) != n + 1:
-            raise ValueError("compiled genome: per-node arrays differ in length")
-        ptr, src = self.link_ptr, self.link_src
-        if (
-            ptr[0] != 0
-            or np.any(np.diff(ptr) < 0)
-            or ptr[-1] != len(src)
-            or len(src) != len(self.link_weight)
-        ):
-            raise ValueError("compiled genome: link_ptr does not delimit link_src and link_weight")
-        if n and (self.layer[0] < 0 or np.any(np.diff(self.layer) < 0)):
-            raise ValueError("compiled genome: layers must be nonnegative and nondecreasing")
-        if np.any((self.activation < 0) | (self.activation >= len(ACTIVATION_NAMES))) or np.any(
-            (self.aggregation < 0) | (self.aggregation >= len(AGGREGATION_NAMES))
-        ):
-            raise ValueError("compiled genome: unknown activation or aggregation code")
-        first_node = CONSTANT_COLUMNS + self.n_inputs
-        cols = first_node + n
-        if self.n_inputs < 0 or np.any((src < 0) | (src >= cols)):
-            raise ValueError("compiled genome: a link reads a column that does not exist")
-        if np.any((self.output_col < 0) | (self.output_col >= cols)):
-            raise ValueError("compiled genome: an output reads a column that does not exist")
-        reader = np.repeat(np.arange(n), np.diff(ptr))
-        from_node = src >= first_node
-        if np.any(self.layer[src[from_node] - first_node] >= self.layer[reader[from_node]]):
-            raise ValueError("compiled genome: a link reads a node of the same or a later layer")
+        check_network(self.n_inputs, {name: getattr(self, name) for name in _FIELDS})
 
     @property
     def n_outputs(self) -> int:

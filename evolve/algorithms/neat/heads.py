@@ -11,7 +11,8 @@ import gymnasium as gym
 import numpy as np
 
 from evolve.policies import noise
-from evolve.policies.heads import ActionHead, CategoricalHead
+from evolve.policies.heads import ActionHead, CategoricalHead, Description
+from evolve.runtime import heads
 
 
 class ThresholdHead(ActionHead):
@@ -25,7 +26,7 @@ class ThresholdHead(ActionHead):
 
     def greedy(self, z: np.ndarray) -> np.ndarray:
         """The first action when its probability is at least 0.5."""
-        return np.where(z[..., 0] >= 0.5, self.start, self.start + 1).astype(np.int64)
+        return heads.binary(z, self.start, 0.5)
 
     def sample(self, z: np.ndarray, key: int, counters: tuple[np.ndarray, ...]) -> np.ndarray:
         """The first action with probability clip(z, 0, 1)."""
@@ -33,6 +34,10 @@ class ThresholdHead(ActionHead):
         return np.where(u < np.clip(z[..., 0], 0.0, 1.0), self.start, self.start + 1).astype(
             np.int64
         )
+
+    def describe(self) -> Description:
+        """A binary head at threshold 0.5."""
+        return {"kind": "binary", "start": self.start, "threshold": 0.5}, {}
 
 
 class UnitBoxHead(ActionHead):
@@ -45,8 +50,7 @@ class UnitBoxHead(ActionHead):
         self.std = std
 
     def _scale(self, z: np.ndarray) -> np.ndarray:
-        unit = (np.clip(z, -1.0, 1.0) + 1.0) * 0.5
-        return (self.low + unit * (self.high - self.low)).astype(np.float32)
+        return heads.unit_box(z, self.low, self.high)
 
     def greedy(self, z: np.ndarray) -> np.ndarray:
         """The outputs scaled to the bounds."""
@@ -58,6 +62,10 @@ class UnitBoxHead(ActionHead):
         return self._scale(
             z + self.std * noise.normal(key, *(c[..., None] for c in counters), dims)
         )
+
+    def describe(self) -> Description:
+        """A unit box head, with its float64 bounds."""
+        return {"kind": "unit_box"}, {"action_low": self.low, "action_high": self.high}
 
 
 def allowed_outputs(space: gym.spaces.Space[Any]) -> tuple[int, ...]:

@@ -15,7 +15,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from evolve.algorithms.neat.functions import (
+from evolve.algorithms.neat.genome import NODE_FIELDS, CompiledGenome, GenomeBatch
+from evolve.policies.heads import ActionHead
+from evolve.runtime.neat import (
     ACTIVATION_NAMES,
     ACTIVATIONS,
     AGGREGATION_NAMES,
@@ -24,8 +26,6 @@ from evolve.algorithms.neat.functions import (
     OVERFLOWING,
     OVERFLOWING_CODES,
 )
-from evolve.algorithms.neat.genome import NODE_FIELDS, CompiledGenome, GenomeBatch
-from evolve.policies.heads import ActionHead
 
 Array = np.ndarray
 

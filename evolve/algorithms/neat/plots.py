@@ -28,13 +28,14 @@ from matplotlib.ticker import MaxNLocator
 
 from evolve import config
 from evolve.algorithms.neat.algorithm import SPECIES_COLUMNS, SPECIES_FILE
-from evolve.algorithms.neat.functions import ACTIVATION_NAMES, AGGREGATION_NAMES, CONSTANT_COLUMNS
+from evolve.algorithms.neat.functions import ACTIVATION_NAMES, AGGREGATION_NAMES
 from evolve.algorithms.neat.genome import CompiledGenome
 from evolve.config import Config
 from evolve.core import rundir, safe_files, store
 from evolve.core.history import MAX_BYTES as CSV_MAX_BYTES
 from evolve.core.results import Run
 from evolve.errors import UsageError
+from evolve.runtime.neat import CONSTANT_COLUMNS
 from evolve.viz.style import LEGEND, PALETTE, SIZE, STYLE, colours, new_figure
 
 LEGEND_MAX = len(PALETTE)

@@ -8,7 +8,8 @@ import numpy as np
 
 from evolve.algorithms.neat.genome import CompiledGenome, GenomeBatch
 from evolve.algorithms.neat.network import NEATActor, NEATNetworks
-from evolve.policies.heads import ActionHead
+from evolve.policies.heads import ActionHead, Description
+from evolve.runtime.neat import ACTIVATION_NAMES, AGGREGATION_NAMES
 
 
 @dataclass(frozen=True)
@@ -55,3 +56,15 @@ class CompiledGenomes:
                 f"{self.n_inputs} and {self.n_outputs}"
             )
         return GenomeBatch.pack([genome])
+
+    def describe(self, batch: GenomeBatch) -> Description:
+        """Genome 0 of a batch as a policy file's network and head (`evolve.runtime.policyfile`)."""
+        head, arrays = self.head.describe()
+        genome = dict(batch[0].to_arrays())
+        network = {
+            "kind": "neat",
+            "n_inputs": int(genome.pop("n_inputs")),
+            "activations": list(ACTIVATION_NAMES),
+            "aggregations": list(AGGREGATION_NAMES),
+        }
+        return {"network": network, "head": head}, {**arrays, **genome}

@@ -20,6 +20,7 @@ nav:
   - Python API: api.md
   - Runs on disk and resume: saved-runs.md
   - Evaluation and policies: evaluation.md
+  - Deploying a policy: deploying.md
   - Performance: performance.md
   - Plots and replays: plots.md
   - Comparing evolution and gradients: comparing.md

@@ -4,7 +4,7 @@
 evolve run [PRESET | CONFIG.toml] [--env ID] [--algo NAME] [--seed N] ...
 evolve resume NAME [--generations TOTAL] [--workers N] [--backend ...] [--dir DIR]
 evolve evaluate NAME | --policy basic|FILE.npz  [--env ID] [--episodes N] [--seed N] [--json]
-evolve export NAME [--out FILE.npz|FILE.onnx] [--dir DIR]
+evolve export NAME [--out FILE.npz|FILE.onnx] [--env-module MODULE] [--dir DIR]
 evolve plot NAME [NAME ...] [--x generation|env_steps|seconds] [--aggregate] [--out FILE]
 evolve replay NAME [--out FILE.gif] [--seed N] [--fps N] [--dir DIR]
 evolve compare [--env ID] [--algos a,b,c] [--seeds N] [--max-env-steps N] [--out FILE]

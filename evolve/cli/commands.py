@@ -130,11 +130,12 @@ def evaluate(args: argparse.Namespace) -> int:
 def export(args: argparse.Namespace) -> int:
     """`evolve export`."""
     trust_env_module(args)
-    out = Path(args.out) if args.out else Path(f"{args.name}.npz")
-    meta = api.export(Path(args.dir) / args.name, out)
+    run_dir = rundir.find(Path(args.dir), args.name)
+    out = Path(args.out) if args.out else Path(f"{run_dir.name}.npz")
+    meta = api.export(run_dir, out)
     network, champion = meta["network"], meta["champion"]
     print(
-        f"wrote {out}: {network['kind']} champion of {args.name} (generation "
+        f"wrote {out}: {network['kind']} champion of {run_dir.name} (generation "
         f"{champion['generation']}, fitness {champion['fitness']:.2f}) on {meta['env']}"
         + ("" if out.suffix.lower() == ".onnx" else "; load it with evolve.load_policy")
     )

@@ -55,6 +55,10 @@ _EXPORTS = {
     "resume": "evolve.api",
     "evaluate": "evolve.api",
     "plot": "evolve.api",
+    "export": "evolve.api",
+    "load_policy": "evolve.runtime.policyfile",
+    "LoadedPolicy": "evolve.runtime.policyfile",
+    "PolicyFileError": "evolve.runtime.policyfile",
     "load_run": "evolve.core.results",
     "Run": "evolve.core.results",
     "Policy": "evolve.core.results",
@@ -73,7 +77,7 @@ _EXPORTS = {
 }
 
 if TYPE_CHECKING:
-    from evolve.api import evaluate, make_config, plot, resume, run
+    from evolve.api import evaluate, export, make_config, plot, resume, run
     from evolve.checker import check_algorithm
     from evolve.config import Config
     from evolve.config.fields import setting
@@ -84,6 +88,7 @@ if TYPE_CHECKING:
     from evolve.core.results import Policy, Run, load_run
     from evolve.core.session import Outcome, Reporter
     from evolve.errors import ArgumentError, RunFailure, UsageError
+    from evolve.runtime.policyfile import LoadedPolicy, PolicyFileError, load_policy
 
 
 def __getattr__(name: str) -> object:
@@ -103,8 +108,10 @@ __all__ = [
     "Algorithm",
     "ArgumentError",
     "Config",
+    "LoadedPolicy",
     "Outcome",
     "Policy",
+    "PolicyFileError",
     "ProgressLine",
     "Reporter",
     "Row",
@@ -114,6 +121,8 @@ __all__ = [
     "__version__",
     "check_algorithm",
     "evaluate",
+    "export",
+    "load_policy",
     "load_run",
     "make_config",
     "plot",

@@ -1,4 +1,4 @@
-"""The `run`, `resume`, `evaluate`, `list` and `compare` commands: thin layers over `evolve.api`."""
+"""The `run`, `resume`, `evaluate`, `export`, `list` and `compare` commands: thin layers over `evolve.api`."""
 
 import argparse
 import json
@@ -124,6 +124,21 @@ def evaluate(args: argparse.Namespace) -> int:
         f"{result['env']}, {result['policy']}: {result['episodes']} episodes, mean "
         f"{result['mean']:.2f} +- {result['std']:.2f}, min {result['min']:.2f}, max "
         f"{result['max']:.2f}; {verdict}"
+    )
+    return 0
+
+
+def export(args: argparse.Namespace) -> int:
+    """`evolve export`."""
+    trust_env_module(args)
+    run_dir = rundir.find(Path(args.dir), args.name)
+    out = Path(args.out) if args.out else Path(f"{run_dir.name}.npz")
+    meta = api.export(run_dir, out)
+    network, champion = meta["network"], meta["champion"]
+    print(
+        f"wrote {out}: {network['kind']} champion of {run_dir.name} (generation "
+        f"{champion['generation']}, fitness {champion['fitness']:.2f}) on {meta['env']}"
+        + ("" if out.suffix.lower() == ".onnx" else "; load it with evolve.load_policy")
     )
     return 0
 

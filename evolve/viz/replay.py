@@ -23,9 +23,9 @@ from evolve import config, envs
 from evolve.config.fields import argument
 from evolve.core import rundir, seeding
 from evolve.core.results import saved_champion, saved_config
+from evolve.core.store import write_out
 from evolve.envs import EnvInfo, checks
 from evolve.errors import ArgumentError, EnvFault, UsageError
-from evolve.style import write_out
 from evolve.viz import headless
 
 HEADER = 60  # pixels of the two-line text strip above each frame

@@ -26,6 +26,8 @@ _EXPORTS = {
     "Config": "evolve.config",
     "Reporter": "evolve.core.reporters",
     "ProgressLine": "evolve.core.reporters",
+    "ProgressBar": "evolve.core.progressbar",
+    "TensorBoard": "evolve.core.tensorboard",
     "Row": "evolve.core.history",
     "Outcome": "evolve.core.session",
     "Algorithm": "evolve.algorithms.base",
@@ -45,9 +47,11 @@ if TYPE_CHECKING:
     from evolve.config import Config
     from evolve.config.fields import setting
     from evolve.core.history import Row
+    from evolve.core.progressbar import ProgressBar
     from evolve.core.reporters import ProgressLine, Reporter
     from evolve.core.results import Policy, Run, load_run
     from evolve.core.session import Outcome
+    from evolve.core.tensorboard import TensorBoard
     from evolve.errors import ArgumentError, RunFailure, UsageError
 
 
@@ -70,11 +74,13 @@ __all__ = [
     "Config",
     "Outcome",
     "Policy",
+    "ProgressBar",
     "ProgressLine",
     "Reporter",
     "Row",
     "Run",
     "RunFailure",
+    "TensorBoard",
     "UsageError",
     "__version__",
     "check_algorithm",

@@ -11,14 +11,24 @@ from evolve import api
 from evolve.cli.parser import RUN_FLAGS, algorithm_flags
 from evolve.config import Config, Sources, load_source
 from evolve.core import rundir
-from evolve.core.reporters import ProgressLine, Reporter
+from evolve.core.reporters import ProgressLine, Reporter, RunsLine
 from evolve.core.results import Run, list_runs
 from evolve.core.signals import GracefulStop
 from evolve.errors import UsageError
 
 
+def _shows_progress(args: argparse.Namespace) -> bool:
+    """Progress on stderr: on a terminal, or anywhere with `--progress`; never with `--quiet`."""
+    return not args.quiet and (args.progress or sys.stderr.isatty())
+
+
 def _reporters(args: argparse.Namespace) -> list[Reporter]:
-    return [] if args.quiet or not sys.stderr.isatty() else [ProgressLine()]
+    reporters: list[Reporter] = [ProgressLine()] if _shows_progress(args) else []
+    if args.tensorboard is not None:
+        from evolve.core.tensorboard import TensorBoard
+
+        reporters.append(TensorBoard(args.tensorboard))
+    return reporters
 
 
 def run_config(args: argparse.Namespace) -> Config:
@@ -166,8 +176,16 @@ def compare(args: argparse.Namespace) -> int:
     out = style.check_out(args.out or f"plots/compare-{env.split(':')[-1]}.png")
     parent = Path(args.dir)
     workers = args.workers or os.cpu_count() or 1
+    line = RunsLine(len(algorithms) * args.seeds, workers) if _shows_progress(args) else None
     curves = comparison.run_all(
-        args.source, env, algorithms, args.seeds, args.max_env_steps, parent, workers
+        args.source,
+        env,
+        algorithms,
+        args.seeds,
+        args.max_env_steps,
+        parent,
+        workers,
+        None if line is None else line.run_done,
     )
     rows = comparison.table(curves)
     style.save(comparison.figure(curves, env, args.max_env_steps), out)

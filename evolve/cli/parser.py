@@ -78,6 +78,25 @@ def _env_module_flag(command: argparse.ArgumentParser) -> None:
     )
 
 
+def _progress_flags(command: argparse.ArgumentParser) -> None:
+    shown = command.add_mutually_exclusive_group()
+    shown.add_argument(
+        "--progress",
+        action="store_true",
+        help="progress lines on stderr even where it is not a terminal (a log, a pipe)",
+    )
+    shown.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def _monitoring_flags(command: argparse.ArgumentParser) -> None:
+    _progress_flags(command)
+    command.add_argument(
+        "--tensorboard",
+        metavar="DIR",
+        help="write TensorBoard event files to DIR/NAME as the run goes (evolve[tensorboard])",
+    )
+
+
 def _run_parser(commands: argparse._SubParsersAction[Any]) -> None:
     run = commands.add_parser(
         "run", help="evolve a population (default: the CartPole-v1 GA preset)"
@@ -108,7 +127,7 @@ def _run_parser(commands: argparse._SubParsersAction[Any]) -> None:
     run.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="section.key=value"
     )
-    run.add_argument("--quiet", action="store_true", help="no progress lines")
+    _monitoring_flags(run)
 
 
 def _other_parsers(commands: argparse._SubParsersAction[Any]) -> None:
@@ -132,7 +151,7 @@ def _other_parsers(commands: argparse._SubParsersAction[Any]) -> None:
     resume.add_argument("--ray-address", metavar="HOST:PORT", help="join this Ray cluster")
     _env_module_flag(resume)
     resume.add_argument("--dir", default="populations", help="populations directory")
-    resume.add_argument("--quiet", action="store_true", help="no progress lines")
+    _monitoring_flags(resume)
 
     listing = commands.add_parser("list", help="the runs in a populations directory")
     listing.add_argument("--dir", default="populations", help="populations directory")
@@ -153,6 +172,7 @@ def _other_parsers(commands: argparse._SubParsersAction[Any]) -> None:
     cmp.add_argument("--out", help="figure (default plots/compare-ENV.png)")
     cmp.add_argument("--dir", default="populations", help="populations directory")
     cmp.add_argument("--json", action="store_true", help="print the table as JSON")
+    _progress_flags(cmp)
 
 
 def _plot_parsers(commands: argparse._SubParsersAction[Any]) -> None:

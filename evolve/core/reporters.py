@@ -14,10 +14,13 @@ import time
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, TextIO
 
+from evolve.core.eta import Budget, Pace, format_duration, human, runs_eta
 from evolve.core.history import Row
 from evolve.errors import ArgumentError
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from evolve.core.session import Outcome, Session
 
 
@@ -32,6 +35,12 @@ class Reporter:
 
     def evaluation_progress(self, generation: int, done: int, chunks: int, env_steps: int) -> None:
         """Called as the chunks of a generation's evaluation finish (`done` of `chunks`)."""
+
+    def post_evaluate(self, generation: int, values: "np.ndarray") -> None:
+        """Called once a generation is evaluated, with the values its row's statistics are of.
+
+        The candidates' training fitness (NaN for a failed one); REINFORCE's episode returns.
+        """
 
     def end_generation(self, row: Row) -> bool | None:
         """Called once a generation's row is recorded; return False to stop the run."""
@@ -85,44 +94,46 @@ def as_reporters(reporters: object) -> list[Reporter]:
     return [as_reporter(reporter) for reporter in reporters]
 
 
-def human(n: float) -> str:
-    """Short count: 1234567 -> '1.23M'.
-
-    >>> human(950), human(12_345), human(1_234_567)
-    ('950', '12.3k', '1.23M')
-    """
-    for factor, suffix in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
-        if abs(n) >= factor:
-            return f"{n / factor:.3g}{suffix}"
-    return f"{n:.0f}"
-
-
 class ProgressLine(Reporter):
-    """Prints generation, best, mean, env steps, steps/s and elapsed time after each generation.
+    """One line per generation: how far through the budget, best, mean, env steps, steps/s, time.
 
-    A generation that takes longer than `live_after` seconds also shows how far its evaluation
-    has got (chunks done, env steps and steps/s so far), rewritten in place on the same line
-    until the generation's own line replaces it.
+    `gen 12/100` counts the generations done against the generation limit; where the env-step
+    budget ends the run first, the line shows the share of it instead (`8% of 1.5M env steps`).
+    Elapsed time is the run's (a resume's earlier sessions included); the ETA is the time to the
+    budget at the pace of the recent generations (`eta.Pace`), so a run that stops at its target
+    ends sooner. Without `start_run` (no session) the line has no total and no ETA.
+
+    With `in_place` (by default: whether the stream is a terminal), a generation that takes
+    longer than `live_after` seconds also shows how far its evaluation has got (chunks done, env
+    steps and steps/s so far), rewritten in place until the generation's own line replaces it;
+    a log or a pipe gets the generations' lines alone.
     """
 
-    def __init__(self, stream: TextIO = sys.stderr, live_after: float = 2.0) -> None:
+    def __init__(
+        self, stream: TextIO = sys.stderr, live_after: float = 2.0, in_place: bool | None = None
+    ) -> None:
         self.stream = stream
         self.live_after = live_after
+        self.in_place = stream.isatty() if in_place is None else in_place
         self._steps = 0
         self._clock = time.perf_counter()
         self._live = False  # a partial line is on screen
+        self._pace: Pace | None = None
 
     def start_run(self, session: "Session") -> None:
-        """Count steps per second from where the session starts (a resume's own steps)."""
-        self._steps, self._clock = session.progress.env_steps, time.perf_counter()
+        """Count steps per second and the pace from where the session starts (a resume's own)."""
+        p, run = session.progress, session.config.run
+        self._steps, self._clock = p.env_steps, time.perf_counter()
+        budget = Budget(run.generations, run.max_env_steps)
+        self._pace = Pace(budget, p.generation, p.env_steps, p.seconds)
 
     def evaluation_progress(self, generation: int, done: int, chunks: int, env_steps: int) -> None:
         """Rewrite the live line, once the generation has run for `live_after` seconds."""
         elapsed = time.perf_counter() - self._clock
-        if elapsed < self.live_after:
+        if not self.in_place or elapsed < self.live_after:
             return
         self.stream.write(
-            f"\rgen {generation:4d}  evaluating: {done}/{chunks} chunks, "
+            f"\rgen {generation + 1:>4}  evaluating: {done}/{chunks} chunks, "
             f"{human(env_steps)} env steps, {human(env_steps / elapsed)} steps/s\x1b[K"
         )
         self.stream.flush()
@@ -133,12 +144,45 @@ class ProgressLine(Reporter):
         now = time.perf_counter()
         rate = (row.env_steps - self._steps) / max(now - self._clock, 1e-9)
         self._steps, self._clock = row.env_steps, now
+        done, eta = f"{row.generation + 1:>4}", ""
+        if self._pace is not None:
+            self._pace.add(row.generation + 1, row.env_steps, row.seconds)
+            done = self._pace.done(row.generation + 1, row.env_steps)
+            eta = f"  ETA {format_duration(self._pace.remaining(row.generation + 1, row.env_steps))}"
         held = "" if row.eval_return is None else f"  held-out {row.eval_return:8.2f}"
         start = "\r" if self._live else ""
         self._live = False
+        end = "\x1b[K\n" if self.in_place else "\n"
         self.stream.write(
-            f"{start}gen {row.generation:4d}  best {row.best:8.2f}  mean {row.mean:8.2f}  "
+            f"{start}gen {done}  best {row.best:8.2f}  mean {row.mean:8.2f}  "
             f"env steps {human(row.env_steps):>6}  {human(rate):>6} steps/s  "
-            f"{row.seconds:7.1f}s{held}\x1b[K\n"
+            f"{format_duration(row.seconds):>6}{eta}{held}{end}"
         )
+        self.stream.flush()
+
+
+class RunsLine:
+    """The progress of a comparison on stderr: runs done of the total, elapsed time and an ETA.
+
+    One line as the comparison starts and one as each run ends; the ETA assumes the runs left
+    take as long as those done (they have the same budget).
+    """
+
+    def __init__(self, total: int, at_a_time: int, stream: TextIO = sys.stderr) -> None:
+        self.total, self.stream = total, stream
+        self._done, self._clock = 0, time.perf_counter()
+        self._say(f"0/{total} runs done, {min(at_a_time, total)} at a time")
+
+    def run_done(self, name: str) -> None:
+        """Say that run `name` has ended."""
+        self._done += 1
+        elapsed = time.perf_counter() - self._clock
+        left = format_duration(runs_eta(self._done, self.total, elapsed))
+        self._say(
+            f"{self._done}/{self.total} runs done ({name}), elapsed {format_duration(elapsed)}, "
+            f"ETA {left}"
+        )
+
+    def _say(self, text: str) -> None:
+        self.stream.write(f"compare: {text}\n")
         self.stream.flush()

@@ -342,6 +342,9 @@ class Session:
             p.finished = GENERATION_LIMIT
         elif 0 < run.max_env_steps <= p.env_steps:
             p.finished = STEP_BUDGET
+        summarised = algo.summary_values(training)
+        for reporter in self.reporters:
+            reporter.post_evaluate(generation, summarised)
         return Row(
             generation=generation,
             env_steps=p.env_steps,
@@ -349,7 +352,7 @@ class Session:
             seconds=p.seconds,
             failed=int(training.failed.sum()),
             eval_return=eval_return,
-            **statistics(algo.summary_values(training)),
+            **statistics(summarised),
         )
 
     def run(self) -> Outcome:

@@ -18,6 +18,7 @@ final held-out return (mean +- std over seeds, and the worst seed's).
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -119,11 +120,12 @@ def run_all(
     budget: int,
     parent: Path,
     workers: int,
+    on_done: Callable[[str], None] | None = None,
 ) -> list[Curve]:
     """Run every (algorithm, seed) on the budget, `workers` runs at a time; their curves.
 
     Every run starts from the preset or config file `source` (None: `cartpole`), on `env_id`
-    (None: the source's env).
+    (None: the source's env). `on_done(name)` is called as each run ends.
     """
     stamp = time.strftime("%Y%m%d-%H%M%S")
     env = env_id or api.make_config(source).env.id
@@ -136,7 +138,8 @@ def run_all(
     pool = WorkerPool(min(workers, len(jobs)), _noop, retries=1)
     try:
         tasks = [(source, env_id, job, budget, str(parent)) for job in jobs]
-        pool.map(_run, tasks, deadline=24 * 3600.0)
+        done = None if on_done is None else (lambda _, name: on_done(name))
+        pool.map(_run, tasks, deadline=24 * 3600.0, on_result=done)
     except TaskLost as lost:
         raise RunFailure(f"compare: run {jobs[lost.index].name} failed: {lost.reason}") from lost
     finally:

@@ -21,6 +21,7 @@ nav:
   - Runs on disk and resume: saved-runs.md
   - Evaluation and policies: evaluation.md
   - Performance: performance.md
+  - Watching a run: monitoring.md
   - Plots and replays: plots.md
   - Comparing evolution and gradients: comparing.md
   - Determinism: determinism.md

@@ -213,7 +213,7 @@ def test_progress_line_shows_generation_best_mean_steps_rate_and_time():
     text = out.getvalue()
     assert text.endswith("\n") and text.count("\n") == 1
     for part in (
-        "gen    3",
+        "gen    4  best",  # generations done, no total without a session
         "best   500.00",
         "mean   123.25",
         "env steps  1.23M",
@@ -231,17 +231,20 @@ def test_a_long_generation_shows_its_evaluation_progress_in_place():
     from evolve.core.reporters import ProgressLine
 
     out = io.StringIO()
-    line = ProgressLine(out, live_after=0.0)
+    line = ProgressLine(out, live_after=0.0, in_place=True)
     line.evaluation_progress(7, 3, 8, 45_000)
     line.evaluation_progress(7, 4, 8, 60_000)
     line.end_generation(Row(7, 120_000, 65, 9.0, 1.0, 0.5, 0.5, 0.1, 0.0, 0, None))
     text = out.getvalue()
     assert text.count("\n") == 1 and text.count("\r") == 3  # two live updates, then the row
-    assert "gen    7  evaluating: 4/8 chunks, 60k env steps" in text and "steps/s" in text
-    assert text.rsplit("\r", 1)[1].startswith("gen    7  best")
+    assert "gen    8  evaluating: 4/8 chunks, 60k env steps" in text and "steps/s" in text
+    assert text.rsplit("\r", 1)[1].startswith("gen    8  best")
     quiet = io.StringIO()
-    ProgressLine(quiet, live_after=60.0).evaluation_progress(7, 3, 8, 45_000)
+    ProgressLine(quiet, live_after=60.0, in_place=True).evaluation_progress(7, 3, 8, 45_000)
     assert quiet.getvalue() == ""  # short generations show no live line
+    log = io.StringIO()
+    ProgressLine(log, live_after=0.0).evaluation_progress(7, 3, 8, 45_000)
+    assert log.getvalue() == ""  # not a terminal: nothing rewritten in place
 
 
 INTERRUPTED_IMPORT = """

@@ -1,4 +1,5 @@
 import json
+import os
 
 import numpy as np
 from helpers import one_line_error, run_cli
@@ -19,10 +20,17 @@ def test_compare_end_to_end_on_a_tiny_budget(tmp_path):
         "--out",
         "cmp.svg",
         "--json",
+        "--progress",
         cwd=tmp_path,
         timeout=300,
     )
     assert result.returncode == 0, result.stderr
+    progress = [line for line in result.stderr.splitlines() if line.startswith("compare: ")]
+    assert progress[0] == f"compare: 0/4 runs done, {min(4, os.cpu_count() or 1)} at a time"
+    assert [line.split(" runs done")[0] for line in progress[1:]] == [
+        f"compare: {n}/4" for n in range(1, 5)
+    ]
+    assert all(" ETA " in line for line in progress[1:]) and progress[-1].endswith("ETA 0.0s")
     rows = json.loads(result.stdout)
     assert [r["algorithm"] for r in rows] == ["ga", "reinforce"]
     assert all(r["reached"].endswith("/2") and r["final_mean"] is not None for r in rows)

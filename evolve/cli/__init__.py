@@ -39,7 +39,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 #: Parameters of the Python API that the CLI's flags set under another name.
-FLAGS = {"directory": "--dir"}
+FLAGS = {"directory": "--dir", "logdir": "--tensorboard"}
 
 
 def _usage_line(exc: Exception) -> str:

@@ -93,7 +93,7 @@ def _monitoring_flags(command: argparse.ArgumentParser) -> None:
     command.add_argument(
         "--tensorboard",
         metavar="DIR",
-        help="write TensorBoard event files to DIR/NAME as the run goes (evolve[tensorboard])",
+        help="write TensorBoard event files to DIR/NAME as the run goes (evolve-gym[tensorboard])",
     )
 
 

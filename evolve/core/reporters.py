@@ -148,7 +148,9 @@ class ProgressLine(Reporter):
         if self._pace is not None:
             self._pace.add(row.generation + 1, row.env_steps, row.seconds)
             done = self._pace.done(row.generation + 1, row.env_steps)
-            eta = f"  ETA {format_duration(self._pace.remaining(row.generation + 1, row.env_steps))}"
+            eta = (
+                f"  ETA {format_duration(self._pace.remaining(row.generation + 1, row.env_steps))}"
+            )
         held = "" if row.eval_return is None else f"  held-out {row.eval_return:8.2f}"
         start = "\r" if self._live else ""
         self._live = False

@@ -15,7 +15,7 @@ generations it computes again (those written after the checkpoint it resumes fro
 interruption) are cut off the end of the older files, and so is a record torn by a crash.
 
 The writer is tensorboardX's synchronous `EventsWriter` (no TensorFlow, no torch), the optional
-extra `evolve[tensorboard]`.
+extra `evolve-gym[tensorboard]`.
 """
 
 import math
@@ -35,7 +35,7 @@ from evolve.errors import ArgumentError, UsageError
 if TYPE_CHECKING:
     from evolve.core.session import Outcome, Session
 
-EXTRA = "pip install 'evolve[tensorboard]'"
+EXTRA = "pip install 'evolve-gym[tensorboard]'"
 GENERATION, ENV_STEPS = "by_generation", "by_env_steps"
 EVENT_FILES = "events.out.tfevents.*"
 _HEADER = struct.Struct("<QI")  # a record: length, its masked crc32c; data, its masked crc32c
@@ -46,10 +46,10 @@ def _tensorboardx() -> Any:
     """The tensorboardX modules used, or the one line saying which extra to install."""
     try:
         import tensorboardX.event_file_writer
-        import tensorboardX.record_writer
-        import tensorboardX.summary
         import tensorboardX.proto.event_pb2
         import tensorboardX.proto.summary_pb2
+        import tensorboardX.record_writer
+        import tensorboardX.summary
     except ImportError as exc:
         raise UsageError(f"TensorBoard event files need tensorboardX: {EXTRA}") from exc
     return tensorboardX
@@ -112,6 +112,10 @@ class TensorBoard(Reporter):
             raise ArgumentError("logdir", logdir, "must be a path")
         self.logdir = Path(logdir)
         self._tbx = _tensorboardx()  # now: a missing extra stops the run before it starts
+        try:
+            self.logdir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ArgumentError("logdir", logdir, f"cannot make it: {exc.strerror or exc}") from exc
         self._writer: Any = None
         self._session: Session | None = None
         self._values: np.ndarray | None = None
@@ -129,7 +133,8 @@ class TensorBoard(Reporter):
                 str(directory / "events"), suffix
             )
         except OSError as exc:
-            raise UsageError(f"--tensorboard {self.logdir}: cannot write {directory}: {exc}")
+            why = exc.strerror or exc
+            raise UsageError(f"{directory}: cannot write TensorBoard events: {why}") from exc
         self._session, self._before = session, (p.env_steps, p.seconds)
 
     def post_evaluate(self, generation: int, values: np.ndarray) -> None:

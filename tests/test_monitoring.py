@@ -1,4 +1,8 @@
-"""TensorBoard event files, read back with TensorBoard's own reader; a resume continues them."""
+"""TensorBoard event files, read back with TensorBoard's own reader (a resume continues them),
+and the monitoring page's example of another tracker."""
+
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -80,9 +84,7 @@ def test_a_resumed_run_continues_the_same_curves_without_overlap(tmp_path):
     (event_file,) = (tmp_path / "tb" / "r").glob(tensorboard.EVENT_FILES)
     with event_file.open("ab") as torn:
         torn.write(b"\x40\x00\x00\x00\x00")  # and a record torn by the crash
-    resumed = evolve.resume(
-        tmp_path / "pop" / "r", reporters=[evolve.TensorBoard(tmp_path / "tb")]
-    )
+    resumed = evolve.resume(tmp_path / "pop" / "r", reporters=[evolve.TensorBoard(tmp_path / "tb")])
     events = read_events(tmp_path / "tb" / "r")
     for column in ("best", "mean", "min"):
         steps, values = steps_and_values(events, f"by_generation/{column}")
@@ -122,6 +124,30 @@ def test_tensorboard_without_its_extra_is_one_line_naming_it(tmp_path, command):
     result = run_cli(*args, "--tensorboard", "tb", cwd=tmp_path, env=env)
     line = one_line_error(result)
     assert line == (
-        "evolve: error: TensorBoard event files need tensorboardX: pip install 'evolve[tensorboard]'"
+        "evolve: error: TensorBoard event files need tensorboardX: pip install 'evolve-gym[tensorboard]'"
     )
     assert not (tmp_path / "tb").exists() and not (tmp_path / "populations" / "y").exists()
+
+
+def test_the_tracker_example_of_the_monitoring_page_runs(tmp_path, monkeypatch):
+    page = (Path(__file__).parent.parent / "docs" / "monitoring.md").read_text()
+    section = page.split("## W&B, MLflow and other trackers", 1)[1]
+    code = re.findall(r"```python\n(.*?)```", section, re.S)[1]
+    logged = []
+    monkeypatch.chdir(tmp_path)
+    exec(
+        compile(code, "monitoring.md", "exec"),
+        {"log_metrics": lambda m, step: logged.append((step, m))},
+    )
+    assert [step for step, _ in logged] == [0, 1, 2]
+    history = evolve.load_run(next((tmp_path / "populations").iterdir())).history
+    assert [m["best"] for _, m in logged] == history["best"].tolist()
+    assert all(m["fitness_p10"] <= m["median"] for _, m in logged)
+
+
+def test_a_tensorboard_folder_that_cannot_be_made_is_one_line(tmp_path):
+    (tmp_path / "file").write_text("")
+    result = run_cli("run", "--name", "z", "--tensorboard", "file/tb", cwd=tmp_path)
+    line = one_line_error(result)
+    assert line == "evolve: error: --tensorboard file/tb: cannot make it: Not a directory"
+    assert not (tmp_path / "populations" / "z").exists()

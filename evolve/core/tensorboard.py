@@ -19,12 +19,13 @@ extra `evolve-gym[tensorboard]`.
 """
 
 import math
+import numbers
 import os
 import struct
 import time
 from dataclasses import astuple
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeGuard
 
 import numpy as np
 
@@ -93,8 +94,9 @@ def cut_stale(directory: Path, generation: int, env_steps: int) -> None:
             os.truncate(path, offset)
 
 
-def _finite(value: object) -> bool:
-    return isinstance(value, (int, float)) and math.isfinite(value)
+def _finite(value: object) -> TypeGuard[numbers.Real]:
+    """A number (numpy's too) that is neither NaN nor infinite; not an empty cell."""
+    return isinstance(value, numbers.Real) and math.isfinite(value)
 
 
 class TensorBoard(Reporter):
@@ -149,7 +151,7 @@ class TensorBoard(Reporter):
         steps, seconds = self._before
         if row.seconds > seconds:
             values["steps_per_second"] = (row.env_steps - steps) / (row.seconds - seconds)
-        return {name: float(v) for name, v in values.items() if _finite(v)}  # type: ignore[arg-type]
+        return {name: float(v) for name, v in values.items() if _finite(v)}
 
     def end_generation(self, row: Row) -> None:
         """Write the generation's two events (by generation, by env steps) and fsync them."""

@@ -3,7 +3,7 @@
 A reporter's methods are events with no-op defaults, as in neat-python's `reporting.py`; like an
 SB3 callback, `end_generation` stops the run by returning False (the session then writes a
 checkpoint, and the outcome's reason is `STOPPED`). A plain function of the row is a reporter too
-(`as_reporter`). `ProgressLine` is the terminal's progress line.
+(`as_reporter`). `ProgressLine` is the progress line of a run, `RunsLine` that of a comparison.
 
 >>> from evolve.core.reporters import as_reporter
 >>> stop_at_400 = as_reporter(lambda row: row.best < 400)  # False once best >= 400: stop

@@ -22,6 +22,7 @@ nav:
   - Evaluation and policies: evaluation.md
   - Deploying a policy: deploying.md
   - Performance: performance.md
+  - Watching a run: monitoring.md
   - Plots and replays: plots.md
   - Comparing evolution and gradients: comparing.md
   - Determinism: determinism.md

@@ -65,6 +65,8 @@ _EXPORTS = {
     "Config": "evolve.config",
     "Reporter": "evolve.core.session",
     "ProgressLine": "evolve.core.reporters",
+    "ProgressBar": "evolve.core.progressbar",
+    "TensorBoard": "evolve.core.tensorboard",
     "Row": "evolve.core.history",
     "Outcome": "evolve.core.session",
     "Algorithm": "evolve.core.algorithm",
@@ -83,10 +85,12 @@ if TYPE_CHECKING:
     from evolve.config.fields import setting
     from evolve.core.algorithm import Algorithm
     from evolve.core.history import Row
+    from evolve.core.progressbar import ProgressBar
     from evolve.core.registry import register
     from evolve.core.reporters import ProgressLine
     from evolve.core.results import Policy, Run, load_run
     from evolve.core.session import Outcome, Reporter
+    from evolve.core.tensorboard import TensorBoard
     from evolve.errors import ArgumentError, RunFailure, UsageError
     from evolve.runtime.policyfile import LoadedPolicy, PolicyFileError, load_policy
 
@@ -112,11 +116,13 @@ __all__ = [
     "Outcome",
     "Policy",
     "PolicyFileError",
+    "ProgressBar",
     "ProgressLine",
     "Reporter",
     "Row",
     "Run",
     "RunFailure",
+    "TensorBoard",
     "UsageError",
     "__version__",
     "check_algorithm",

@@ -143,6 +143,12 @@ class Reporter:
     def evaluation_progress(self, generation: int, done: int, chunks: int, env_steps: int) -> None:
         """Called as the chunks of a generation's evaluation finish (`done` of `chunks`)."""
 
+    def post_evaluate(self, generation: int, values: np.ndarray) -> None:
+        """Called once a generation is evaluated, with the values its row's statistics are of.
+
+        The candidates' training fitness (NaN for a failed one); REINFORCE's episode returns.
+        """
+
     def end_generation(self, row: Row) -> bool | None:
         """Called once a generation's row is recorded; return False to stop the run."""
         return None
@@ -176,6 +182,7 @@ class Session:
         #: the observation length of the statistics and the champion's filter; None: no filter
         self.filter_dim = self.obs_dim if config.policy.normalize_obs else None
         self.reporters = tuple(reporters)
+        self.recorded = Recorded()  # the algorithm's extra records of the last generation
         self.stop = stop
         self.algorithm = selected.new_algorithm(config, self.representation)
         self.progress = Progress(
@@ -370,6 +377,8 @@ class Session:
         elif 0 < run.max_env_steps <= p.env_steps:
             p.finished = STEP_BUDGET
         summarised = training.returns.ravel() if algo.needs.current_policy else training.fitness
+        for reporter in self.reporters:
+            reporter.post_evaluate(generation, summarised)
         row = Row(
             generation=generation,
             env_steps=p.env_steps,
@@ -412,6 +421,7 @@ class Session:
                     log.info("%s during generation %d: it is dropped", reason, p.generation)
                     break
                 self._write_records(row, recorded, history_out, records)
+                self.recorded = recorded
                 eval_return = row.eval_return
                 verdicts = [reporter.end_generation(row) for reporter in self.reporters]
                 if self.stop is not None and self.stop.requested and not p.finished:

@@ -1,4 +1,6 @@
+import json
 import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -20,3 +22,24 @@ sys.path.insert(0, str(TESTS))  # for fake_envs
 def algorithm_name(request):
     """Every registered algorithm: contract tests run once per entry of the registry."""
     return request.param
+
+
+@pytest.fixture(scope="session")
+def made_runs(tmp_path_factory):
+    """`made_runs(overrides, name, directory)`: a copy in `directory` of the finished run of
+    `make_config(None, overrides)` named `name`, made in-process once per session."""
+    import evolve
+
+    home = tmp_path_factory.mktemp("made-runs")
+    made = {}
+
+    def copy(overrides, name, directory):
+        key = json.dumps([overrides, name], sort_keys=True)
+        if key not in made:
+            config = evolve.make_config(None, overrides)
+            made[key] = evolve.run(config, name=name, directory=home / str(len(made))).path
+        target = Path(directory) / name
+        shutil.copytree(made[key], target, symlinks=True)
+        return target
+
+    return copy

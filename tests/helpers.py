@@ -1,24 +1,66 @@
-"""Helpers shared by the test modules: the CLI in a subprocess, run outcomes, planted files."""
+"""Helpers shared by the test modules: tiny runs, the CLI in a subprocess, outcomes, planted files."""
 
 import hashlib
 import io
 import json
+import math
 import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from evolve.core import store
 from evolve.envs import describe
+from evolve.errors import UsageError
 from evolve.evaluation import Setup
 from evolve.policies import heads
 from evolve.policies.mlp import MLPLayout
 from evolve.policies.vectors import ParameterVectors
 
 TESTS = Path(__file__).parent
+
+
+#: A run of a few seconds on CartPole (the default preset), as `make_config` overrides; tests
+#: extend it (`{**TINY, "run.generations": 8}`) and hand it to the CLI with `as_flags`.
+TINY = {
+    "run.generations": 2,
+    "ga.pop_size": 10,
+    "evaluation.episodes": 2,
+    "run.eval_episodes": 3,
+    "run.eval_every": 2,
+}
+
+
+def toml_value(value: object) -> str:
+    """`value` as TOML writes it (what `--set KEY=VALUE` reads)."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, float) and math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(map(toml_value, value)) + "]"
+    return json.dumps(value) if isinstance(value, str) else repr(value)
+
+
+def as_flags(overrides: Mapping[str, object]) -> list[str]:
+    """`evolve run` arguments setting `overrides` (`{"section.key": value}`), one `--set` each."""
+    return [
+        arg for key, value in overrides.items() for arg in ("--set", f"{key}={toml_value(value)}")
+    ]
+
+
+def usage_error(call: Callable[..., object], *args: object, **kwargs: object) -> str:
+    """The message of the `UsageError` an API call raises: the line `evolve: error: ` prints."""
+    with pytest.raises(UsageError) as caught:
+        call(*args, **kwargs)
+    message = str(caught.value)
+    assert "\n" not in message, message
+    return message
 
 
 def _cli_env():

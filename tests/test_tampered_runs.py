@@ -11,78 +11,77 @@ import shutil
 
 import numpy as np
 import pytest
-from helpers import one_line_error, outcome, run_cli, signed
+from helpers import TINY, as_flags, one_line_error, outcome, run_cli, signed, usage_error
 
 import evolve
 from evolve.core import checkpoint, rundir, store
+from evolve.core.results import list_runs
 
-RUN = [
-    "--generations",
-    "8",
-    "--pop-size",
-    "12",
-    "--episodes",
-    "2",
-    "--target",
-    "inf",
-    "--max-episode-steps",
-    "60",
-    "--checkpoint-every",
-    "2",
-    "--workers",
-    "1",
-    "--set",
-    "run.eval_every=3",
-    "--set",
-    "run.eval_episodes=3",
-]
+RUN = {
+    **TINY,
+    "run.generations": 8,
+    "ga.pop_size": 12,
+    "run.target": float("inf"),
+    "env.max_episode_steps": 60,
+    "run.checkpoint_every": 2,
+    "evaluation.workers": 1,
+    "run.eval_every": 3,
+}
 
 
 @pytest.fixture(scope="module")
 def straight(tmp_path_factory):
     """A run of 8 generations that nothing disturbed: its outcome, and its directory."""
     home = tmp_path_factory.mktemp("straight")
-    result = run_cli("run", *RUN, "--name", "straight", cwd=home)
-    assert result.returncode == 0, result.stderr
-    run_dir = home / "populations" / "straight"
-    return outcome(run_dir), run_dir
+    run = evolve.run(evolve.make_config(None, RUN), name="straight", directory=home)
+    return outcome(run.path), run.path
 
 
-def half(tmp_path, name="t", *extra):
+@pytest.fixture
+def here(tmp_path, monkeypatch):
+    """The test's folder as the working directory: messages name `populations/t/...` as the
+    CLI's do."""
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def half(made_runs, tmp_path, name="t", **more):
     """A run of the first 4 of the 8 generations (checkpoints at 0, 2 and 4)."""
-    result = run_cli("run", *RUN, "--generations", "4", "--name", name, *extra, cwd=tmp_path)
-    assert result.returncode == 0, result.stderr
-    return tmp_path / "populations" / name
+    return made_runs({**RUN, "run.generations": 4, **more}, name, tmp_path / "populations")
 
 
 def resume(tmp_path, name="t", *extra):
     return run_cli("resume", name, "--generations", "8", *extra, cwd=tmp_path, timeout=60)
 
 
+def resume_here(name="t", generations=8):
+    """The in-process `resume` of run `name` in ./populations."""
+    return evolve.resume(f"populations/{name}", generations=generations)
+
+
 # -- pruning counts only intact checkpoints (issue 15, item 2) -------------------------------
 
 
-def test_broken_checkpoints_never_push_intact_ones_out(tmp_path, straight):
-    run_dir = half(tmp_path, "t", "--set", "run.keep_checkpoints=2")
+def test_broken_checkpoints_never_push_intact_ones_out(here, made_runs, straight, capsys):
+    run_dir = half(made_runs, here, "t", **{"run.keep_checkpoints": 2})
     planted = {
         name: run_dir / "checkpoints" / name
         for name in ("gen-000900.evolve", "gen-000901.evolve", "gen-000001.evolve")
     }
     for path in planted.values():
         path.write_bytes(b"junk\n")
-    resumed = resume(tmp_path)
-    assert resumed.returncode == 0, resumed.stderr
+    resume_here()
+    stderr = capsys.readouterr().err
     names = [p.name for p in checkpoint.saved(run_dir)]
     assert names == ["gen-000901.evolve", "gen-000900.evolve", "gen-000008.evolve"] + [
         "gen-000006.evolve",
         "gen-000001.evolve",
     ]
     assert all(path.read_bytes() == b"junk\n" for path in planted.values()), "left in place"
-    below = [line for line in resumed.stderr.splitlines() if "gen-000001.evolve" in line]
-    assert len(below) == 1 and "left in place and not counted" in below[0], resumed.stderr
+    below = [line for line in stderr.splitlines() if "gen-000001.evolve" in line]
+    assert len(below) == 1 and "left in place and not counted" in below[0], stderr
     assert outcome(run_dir) == straight[0]
-    again = run_cli("resume", "t", "--generations", "9", cwd=tmp_path)
-    assert again.returncode == 0, again.stderr
+    resume_here(generations=9)
 
 
 def test_a_broken_checkpoint_a_resume_skips_is_named_once(tmp_path, straight_state_runs, caplog):
@@ -145,13 +144,15 @@ MALFORMED = {
 
 
 @pytest.mark.parametrize("damage", sorted(MALFORMED))
-def test_a_malformed_checkpoint_with_a_valid_checksum_is_skipped(tmp_path, straight, damage):
-    run_dir = half(tmp_path)
+def test_a_malformed_checkpoint_with_a_valid_checksum_is_skipped(
+    here, made_runs, straight, capsys, damage
+):
+    run_dir = half(made_runs, here)
     newest = checkpoint.path_for(run_dir, 4)
     MALFORMED[damage](newest)
-    resumed = resume(tmp_path)
-    assert resumed.returncode == 0, resumed.stderr
-    assert f"skipping checkpoint populations/t/checkpoints/{newest.name}" in resumed.stderr
+    resume_here()
+    stderr = capsys.readouterr().err
+    assert f"skipping checkpoint populations/t/checkpoints/{newest.name}" in stderr
     assert outcome(run_dir) == straight[0]
 
 
@@ -395,14 +396,21 @@ def edit(run_dir, old, new):
         ('algorithm = "ga"', 'algorithm = "random"', "run.algorithm = 'random'"),
     ],
 )
-def test_an_edited_config_is_refused_naming_the_key_and_both_values(tmp_path, old, new, key):
-    run_dir = half(tmp_path)
+def test_an_edited_config_is_refused_naming_the_key_and_both_values(here, made_runs, old, new, key):
+    run_dir = half(made_runs, here)
     edit(run_dir, old, new)
     recorded = old.split(" = ")[1].replace('"', "'")
     says = f"config.toml: {key}, but run t was made with {key.split(' = ')[0]} = {recorded}"
+    assert says in usage_error(resume_here)
+    assert says in usage_error(evolve.evaluate, "populations/t", episodes=2)  # the same refusal
+
+
+def test_the_cli_refuses_an_edited_config_in_one_line(tmp_path, made_runs):
+    run_dir = half(made_runs, tmp_path)
+    edit(run_dir, "seed = 0", "seed = 1")
+    says = "config.toml: run.seed = 1, but run t was made with run.seed = 0"
     assert says in one_line_error(resume(tmp_path))
-    evaluated = run_cli("evaluate", "t", "--episodes", "2", cwd=tmp_path)  # the same refusal
-    assert says in one_line_error(evaluated)
+    assert says in one_line_error(run_cli("evaluate", "t", "--episodes", "2", cwd=tmp_path))
 
 
 def test_replay_and_load_run_refuse_an_edited_config_as_evaluate_does(tmp_path):
@@ -433,49 +441,47 @@ def test_a_normalising_champion_stripped_of_its_filter_is_refused_naming_it(tmp_
     )
 
 
-def test_what_results_do_not_depend_on_may_change_in_config_toml(tmp_path, straight):
-    run_dir = half(tmp_path)
+def test_what_results_do_not_depend_on_may_change_in_config_toml(here, made_runs, straight):
+    run_dir = half(made_runs, here)
     edit(run_dir, "workers = 1", "workers = 2")
     edit(run_dir, "keep_checkpoints = 3", "keep_checkpoints = 4")
     edit(run_dir, "retries = 2", "retries = 5")
-    resumed = resume(tmp_path)
-    assert resumed.returncode == 0, resumed.stderr
+    resume_here()
     assert outcome(run_dir) == straight[0]
 
 
 # -- a run with no checkpoint yet resumes from the start (item 10) ---------------------------
 
 
-def test_a_run_killed_before_its_first_checkpoint_resumes_from_the_start(tmp_path, straight):
-    run_dir = tmp_path / "populations" / "t"
+def test_a_run_killed_before_its_first_checkpoint_resumes_from_the_start(here, straight, capsys):
+    run_dir = here / "populations" / "t"
     (run_dir / "checkpoints").mkdir(parents=True)
     shutil.copy(straight[1] / "config.toml", run_dir / "config.toml")
     (run_dir / "history.csv").write_text(
         (straight[1] / "history.csv").read_text().splitlines(keepends=True)[0]
     )
     (run_dir / "checkpoints" / ".gen-000000.evolve.x1y2.tmp").write_bytes(b"half a checkpoint")
-    resumed = resume(tmp_path)
-    assert resumed.returncode == 0, resumed.stderr
-    assert "run t has no checkpoint yet: starting from generation 0" in resumed.stderr
+    resume_here()
+    assert "run t has no checkpoint yet: starting from generation 0" in capsys.readouterr().err
     assert outcome(run_dir) == straight[0]
 
 
 # -- missing, misplaced and disordered files (item 13) ----------------------------------------
 
 
-def test_a_missing_history_is_exit_2_naming_it(tmp_path):
-    run_dir = half(tmp_path)
+def test_a_missing_history_is_exit_2_naming_it(tmp_path, made_runs):
+    run_dir = half(made_runs, tmp_path)
     (run_dir / "history.csv").unlink()
     assert one_line_error(resume(tmp_path)).endswith("populations/t/history.csv: missing")
 
 
 @pytest.mark.parametrize("name", ["history.csv", "run.log"])
-def test_a_directory_in_place_of_a_file_is_exit_2_naming_it(tmp_path, name):
-    run_dir = half(tmp_path)
+def test_a_directory_in_place_of_a_file_is_refused_naming_it(here, made_runs, name):
+    run_dir = half(made_runs, here)
     path = run_dir / name
     path.unlink()
     path.mkdir()
-    assert one_line_error(resume(tmp_path)).endswith(f"populations/t/{name}: is a directory")
+    assert usage_error(resume_here).endswith(f"populations/t/{name}: is a directory")
 
 
 @pytest.mark.parametrize(
@@ -483,19 +489,21 @@ def test_a_directory_in_place_of_a_file_is_exit_2_naming_it(tmp_path, name):
     [([0, 1, 1, 2, 3], 4, 1, 2), ([0, 2, 1, 3], 3, 2, 1)],
     ids=["duplicated", "out of order"],
 )
-def test_disordered_history_rows_are_refused_naming_the_line(tmp_path, rows, line, found, expected):
-    run_dir = half(tmp_path)
+def test_disordered_history_rows_are_refused_naming_the_line(
+    here, made_runs, rows, line, found, expected
+):
+    run_dir = half(made_runs, here)
     path = run_dir / "history.csv"
     header, *lines = path.read_text().splitlines(keepends=True)
     path.write_text(header + "".join(lines[g] for g in rows))
     message = (
         f"populations/t/history.csv, line {line}: generation {found} where {expected} was expected"
     )
-    assert message in one_line_error(resume(tmp_path))
-    assert message in one_line_error(run_cli("plot", "t", "--out", "t.png", cwd=tmp_path))
-    listed = run_cli("list", "--json", cwd=tmp_path)
+    assert message in usage_error(resume_here)
+    assert message in one_line_error(run_cli("plot", "t", "--out", "t.png", cwd=here))
+    listed = run_cli("list", "--json", cwd=here)
     assert listed.returncode == 0 and message in json.loads(listed.stdout)[0]["problem"]
-    header, row = run_cli("list", cwd=tmp_path).stdout.splitlines()
+    header, row = run_cli("list", cwd=here).stdout.splitlines()
     assert header.split()[-1] == "problem" and row.endswith(
         message + " (rows duplicated or out of order)"
     )
@@ -503,9 +511,16 @@ def test_disordered_history_rows_are_refused_naming_the_line(tmp_path, rows, lin
 
 @pytest.mark.parametrize("name", ["a\nb", "a\tb", "a*", "a/b", "a b", ".hidden", "x" * 201, "é"])
 def test_unsafe_run_names_are_refused(tmp_path, name):
-    line = one_line_error(run_cli("run", *RUN, "--name", name, cwd=tmp_path))
-    assert "--name" in line and "letters, digits" in line
+    with pytest.raises(evolve.ArgumentError) as caught:
+        evolve.run(evolve.make_config(None, RUN), name=name, directory=tmp_path / "populations")
+    assert caught.value.parameter == "name" and "letters, digits" in caught.value.problem
     assert not (tmp_path / "populations").exists() or not list((tmp_path / "populations").iterdir())
+
+
+def test_the_cli_refuses_an_unsafe_run_name_naming_its_flag(tmp_path):
+    line = one_line_error(run_cli("run", *as_flags(RUN), "--name", "a b", cwd=tmp_path))
+    assert "--name" in line and "letters, digits" in line
+    assert not (tmp_path / "populations").exists()
 
 
 def test_default_names_are_safe_names():
@@ -516,21 +531,24 @@ def test_default_names_are_safe_names():
 # -- files that are not what they seem (item 4) ------------------------------------------------
 
 
-def test_a_symlinked_log_is_not_written_through(tmp_path):
-    run_dir = half(tmp_path)
-    target = tmp_path / "elsewhere.txt"
+def test_a_symlinked_log_is_not_written_through(here, made_runs):
+    run_dir = half(made_runs, here)
+    target = here / "elsewhere.txt"
     target.write_text("mine\n")
     (run_dir / "run.log").unlink()
     os.symlink(target, run_dir / "run.log")
-    assert one_line_error(resume(tmp_path)).endswith(
+    assert usage_error(resume_here).endswith(
         "populations/t/run.log: is a symbolic link (not followed)"
     )
     assert target.read_text() == "mine\n"
 
 
 @pytest.mark.parametrize("plant", ["fifo", "/dev/zero"])
-def test_a_fifo_or_device_in_a_run_never_hangs_or_fills_memory(tmp_path, straight, plant):
-    run_dir = half(tmp_path)
+def test_a_fifo_or_device_in_a_run_never_hangs_or_fills_memory(
+    tmp_path, made_runs, straight, plant
+):
+    """Through the CLI: a hang or a read without end stops at the subprocess's timeout."""
+    run_dir = half(made_runs, tmp_path)
 
     def replace(name):
         path = run_dir / name
@@ -551,23 +569,23 @@ def test_a_fifo_or_device_in_a_run_never_hangs_or_fills_memory(tmp_path, straigh
 
 
 @pytest.mark.parametrize("kind", ["file", "symlink"])
-def test_a_checkpoints_folder_that_is_not_one_is_exit_2_and_keeps_the_history(tmp_path, kind):
-    run_dir = half(tmp_path)
+def test_a_checkpoints_folder_that_is_not_one_is_refused_and_keeps_the_history(
+    here, made_runs, kind
+):
+    run_dir = half(made_runs, here)
     folder = run_dir / "checkpoints"
-    shutil.move(folder, tmp_path / "moved")
-    folder.write_text("") if kind == "file" else os.symlink(tmp_path / "moved", folder)
+    shutil.move(folder, here / "moved")
+    folder.write_text("") if kind == "file" else os.symlink(here / "moved", folder)
     rows = (run_dir / "history.csv").read_text()
-    line = one_line_error(resume(tmp_path))
+    line = usage_error(resume_here)
     assert line.endswith("populations/t/checkpoints: not a directory (a symlink or a file)")
     assert (run_dir / "history.csv").read_text() == rows
 
 
-def test_a_dangling_symlink_in_a_run_does_not_break_list(tmp_path):
-    run_dir = half(tmp_path)
+def test_a_dangling_symlink_in_a_run_does_not_break_list(tmp_path, made_runs):
+    run_dir = half(made_runs, tmp_path)
     os.symlink(tmp_path / "nowhere", run_dir / "planted")
-    listed = run_cli("list", "--json", cwd=tmp_path, timeout=60)
-    assert listed.returncode == 0, listed.stderr
-    assert json.loads(listed.stdout)[0]["generation"] == 4
+    assert list_runs(tmp_path / "populations")[0].as_dict()["generation"] == 4
 
 
 def test_a_config_the_user_names_may_be_a_pipe_but_not_endless(tmp_path):

@@ -10,6 +10,7 @@ import sys
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -21,6 +22,9 @@ from evolve.evaluation import Setup
 from evolve.policies import heads
 from evolve.policies.mlp import MLPLayout
 from evolve.policies.vectors import ParameterVectors
+
+if TYPE_CHECKING:
+    from evolve.config import Config
 
 TESTS = Path(__file__).parent
 
@@ -52,6 +56,14 @@ def as_flags(overrides: Mapping[str, object]) -> list[str]:
     return [
         arg for key, value in overrides.items() for arg in ("--set", f"{key}={toml_value(value)}")
     ]
+
+
+def config_from_flags(*flags: object) -> "Config":
+    """The config `evolve run FLAGS` runs, built in-process by the CLI's own parser."""
+    from evolve.cli.commands import run_config
+    from evolve.cli.parser import parser
+
+    return run_config(parser().parse_args(["run", *map(str, flags)]))
 
 
 def usage_error(call: Callable[..., object], *args: object, **kwargs: object) -> str:

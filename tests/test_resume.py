@@ -14,8 +14,11 @@ import pytest
 from helpers import (
     MARKER,
     SLEEPY_GENERATIONS,
+    TINY,
     alive,
+    as_flags,
     children_of,
+    config_from_flags,
     one_line_error,
     outcome,
     planted_files,
@@ -23,59 +26,54 @@ from helpers import (
     run_cli,
     sleepy,
     start_cli,
+    usage_error,
     wait_for_rows,
 )
 
 import evolve
 from evolve.core import checkpoint
+from evolve.core.results import list_runs
 
-RUN = [
-    "--generations",
-    "12",
-    "--pop-size",
-    "20",
-    "--episodes",
-    "2",
-    "--target",
-    "inf",
-    "--max-episode-steps",
-    "100",
-    "--checkpoint-every",
-    "2",
-    "--set",
-    "run.eval_every=3",
-    "--set",
-    "run.eval_episodes=3",
-]
+RUN = {
+    **TINY,
+    "run.generations": 12,
+    "ga.pop_size": 20,
+    "run.target": float("inf"),
+    "env.max_episode_steps": 100,
+    "run.checkpoint_every": 2,
+    "run.eval_every": 3,
+}
+
+
+def config(**more):
+    """`RUN`'s config, with `more` (`{"section.key": value}`) changed."""
+    return evolve.make_config(None, {**RUN, **more})
 
 
 @pytest.fixture(scope="module")
 def straight(tmp_path_factory):
     home = tmp_path_factory.mktemp("straight")
-    result = run_cli("run", *RUN, "--workers", "2", "--name", "straight", cwd=home)
-    assert result.returncode == 0, result.stderr
-    return outcome(home / "populations" / "straight")
+    run = evolve.run(config(**{"evaluation.workers": 2}), name="straight", directory=home)
+    return outcome(run.path)
 
 
 def test_half_then_resume_with_other_workers_equals_straight(tmp_path, straight):
-    first = run_cli(
-        "run", *RUN, "--generations", "6", "--workers", "1", "--name", "r", cwd=tmp_path
-    )
-    assert first.returncode == 0, first.stderr
-    run_dir = tmp_path / "populations" / "r"
+    first = config(**{"run.generations": 6, "evaluation.workers": 1})
+    run_dir = evolve.run(first, name="r", directory=tmp_path).path
     assert len(outcome(run_dir)[0]) == 7
-    second = run_cli("resume", "r", "--generations", "12", "--workers", "3", cwd=tmp_path)
-    assert second.returncode == 0, second.stderr
+    evolve.resume(run_dir, generations=12, workers=3)
     assert outcome(run_dir) == straight
     assert "generations = 12" in (run_dir / "config.toml").read_text()
-    again = run_cli("resume", "r", cwd=tmp_path)  # already at its target: nothing to do
-    assert again.returncode == 0 and "generation limit" in again.stdout
+    again = evolve.resume(run_dir)  # already at its target: nothing to do
+    assert again.outcome.reason == "generation limit"
     assert outcome(run_dir) == straight
 
 
-def start(tmp_path, *extra):
+def start(tmp_path, more=None):
+    """`evolve run` of `RUN` (with `more` changed) in the background, in a session of its own."""
+    flags = as_flags({**RUN, **(more or {})})
     return start_cli(
-        "run", *RUN, "--workers", "2", "--name", "k", *extra, cwd=tmp_path, start_new_session=True
+        "run", *flags, "--workers", "2", "--name", "k", cwd=tmp_path, start_new_session=True
     )
 
 
@@ -137,27 +135,26 @@ def damage_pickle(path):
 @pytest.mark.parametrize(
     "damage", [damage_truncate, damage_flip, damage_empty, damage_pickle, os.unlink]
 )
-def test_broken_newest_checkpoint_falls_back_with_a_warning(tmp_path, straight, damage):
+def test_broken_newest_checkpoint_falls_back_with_a_warning(
+    tmp_path, monkeypatch, made_runs, capsys, straight, damage
+):
     if os.path.exists(MARKER):
         os.unlink(MARKER)
-    first = run_cli("run", *RUN, "--generations", "6", "--name", "c", cwd=tmp_path)
-    assert first.returncode == 0, first.stderr
-    run_dir = tmp_path / "populations" / "c"
+    monkeypatch.chdir(tmp_path)  # the warning names populations/c/... as the CLI's does
+    run_dir = made_runs({**RUN, "run.generations": 6}, "c", "populations")
     newest = checkpoint.saved(run_dir)[0]
     assert newest.name == "gen-000006.evolve"
     damage(newest)
-    resumed = run_cli("resume", "c", "--generations", "12", cwd=tmp_path)
-    assert resumed.returncode == 0, resumed.stderr
+    evolve.resume("populations/c", generations=12)
     if damage is not os.unlink:
-        assert "skipping checkpoint populations/c/checkpoints/gen-000006.evolve" in resumed.stderr
+        stderr = capsys.readouterr().err
+        assert "skipping checkpoint populations/c/checkpoints/gen-000006.evolve" in stderr
     assert outcome(run_dir) == straight
     assert not os.path.exists(MARKER)
 
 
-def test_no_intact_checkpoint_is_exit_2_naming_the_run(tmp_path):
-    first = run_cli("run", *RUN, "--generations", "4", "--name", "dead", cwd=tmp_path)
-    assert first.returncode == 0, first.stderr
-    run_dir = tmp_path / "populations" / "dead"
+def test_no_intact_checkpoint_is_exit_2_naming_the_run(tmp_path, made_runs):
+    run_dir = made_runs({**RUN, "run.generations": 4}, "dead", tmp_path / "populations")
     for path in checkpoint.saved(run_dir):
         damage_flip(path)
     resumed = run_cli("resume", "dead", cwd=tmp_path)
@@ -170,38 +167,28 @@ def test_no_intact_checkpoint_is_exit_2_naming_the_run(tmp_path):
     assert "Traceback" not in resumed.stderr
 
 
-def test_planted_pickle_champion_runs_nothing_in_evaluate_and_list(tmp_path):
+def test_planted_pickle_champion_runs_nothing_in_evaluate_and_list(tmp_path, made_runs):
     if os.path.exists(MARKER):
         os.unlink(MARKER)
-    assert run_cli("run", *RUN, "--generations", "2", "--name", "p", cwd=tmp_path).returncode == 0
-    run_dir = tmp_path / "populations" / "p"
+    run_dir = made_runs({**RUN, "run.generations": 2}, "p", tmp_path / "populations")
     for planted in planted_files().values():
         (run_dir / "champion.evolve").write_bytes(planted)
-        evaluated = run_cli("evaluate", "p", "--episodes", "2", cwd=tmp_path)
-        assert evaluated.returncode == 2 and "champion.evolve" in evaluated.stderr
-        assert run_cli("list", cwd=tmp_path).returncode == 0
+        assert "champion.evolve" in usage_error(evolve.evaluate, run_dir, episodes=2)
+        list_runs(tmp_path / "populations")
+    evaluated = run_cli("evaluate", "p", "--episodes", "2", cwd=tmp_path)  # and the CLI's
+    assert evaluated.returncode == 2 and "champion.evolve" in evaluated.stderr
+    assert run_cli("list", cwd=tmp_path).returncode == 0
     assert not os.path.exists(MARKER)
 
 
 def test_checkpoints_keep_the_newest_and_the_rule_holds(tmp_path):
-    result = run_cli(
-        "run",
-        *RUN,
-        "--generations",
-        "9",
-        "--set",
-        "run.keep_checkpoints=2",
-        "--name",
-        "keep",
-        cwd=tmp_path,
-    )
-    assert result.returncode == 0, result.stderr
-    run_dir = tmp_path / "populations" / "keep"
+    nine = config(**{"run.generations": 9, "run.keep_checkpoints": 2})
+    run_dir = evolve.run(nine, name="keep", directory=tmp_path).path
     assert [p.name for p in checkpoint.saved(run_dir)] == ["gen-000009.evolve", "gen-000008.evolve"]
 
 
-def test_list_shows_runs(tmp_path):
-    assert run_cli("run", *RUN, "--generations", "2", "--name", "one", cwd=tmp_path).returncode == 0
+def test_list_shows_runs(tmp_path, made_runs):
+    made_runs({**RUN, "run.generations": 2}, "one", tmp_path / "populations")
     listed = run_cli("list", "--json", cwd=tmp_path)
     assert listed.returncode == 0, listed.stderr
     (entry,) = json.loads(listed.stdout)
@@ -221,8 +208,7 @@ def test_list_shows_runs(tmp_path):
 
 
 def test_python_api_loads_config_history_and_champion(tmp_path):
-    assert run_cli("run", *RUN, "--generations", "3", "--name", "api", cwd=tmp_path).returncode == 0
-    run = evolve.load_run(tmp_path / "populations" / "api")
+    run = evolve.load_run(evolve.run(config(**{"run.generations": 3}), directory=tmp_path).path)
     assert run.config.algorithm.pop_size == 20 and run.env.id == "CartPole-v1"
     assert run.history["generation"].tolist() == [0.0, 1.0, 2.0]
     policy = run.champion()
@@ -273,8 +259,8 @@ def test_progress_round_trip_through_a_checkpoint(tmp_path):
 
 def test_a_second_signal_exits_at_once_and_leaves_no_worker(tmp_path):
     run_dir = tmp_path / "populations" / "k"
-    slow = ["--env", "Acrobot-v1", "--max-episode-steps", "500", "--episodes", "4"]  # ~1 s each
-    proc = start(tmp_path, "--generations", "100000", *slow)
+    slow = {"env.id": "Acrobot-v1", "env.max_episode_steps": 500, "evaluation.episodes": 4}  # ~1 s
+    proc = start(tmp_path, {"run.generations": 100000, **slow})
     wait_for_rows(run_dir, 2, proc)
     workers = children_of(proc.pid)
     os.kill(proc.pid, signal.SIGINT)
@@ -308,8 +294,8 @@ def test_a_second_signal_runs_the_emergency_callbacks_and_exits_at_once():
 
 
 def test_resume_to_fewer_generations_than_done_is_refused(tmp_path):
-    six = ["--generations", "6", "--pop-size", "8", "--target", "inf", "--name", "six"]
-    assert run_cli("run", *six, cwd=tmp_path).returncode == 0
+    six = config_from_flags("--generations", "6", "--pop-size", "8", "--target", "inf")
+    evolve.run(six, name="six", directory=tmp_path / "populations")
     config = tmp_path / "populations" / "six" / "config.toml"
     before = config.read_text()
     line = one_line_error(run_cli("resume", "six", "--generations", "3", cwd=tmp_path))
@@ -326,9 +312,8 @@ def test_resuming_a_solved_run_prints_its_heldout_return(tmp_path):
     assert held is not None and held.group(0) in again.stdout
 
 
-def test_a_planted_module_env_is_never_imported_from_a_saved_run(tmp_path):
-    assert run_cli("run", *RUN, "--generations", "2", "--name", "R", cwd=tmp_path).returncode == 0
-    run_dir = tmp_path / "populations" / "R"
+def test_a_planted_module_env_is_never_imported_from_a_saved_run(tmp_path, made_runs):
+    run_dir = made_runs({**RUN, "run.generations": 2}, "R", tmp_path / "populations")
     config = run_dir / "config.toml"
     config.write_text(
         config.read_text().replace('id = "CartPole-v1"', 'id = "populations.R.payload:CartPole-v1"')
@@ -339,7 +324,7 @@ def test_a_planted_module_env_is_never_imported_from_a_saved_run(tmp_path):
         line = one_line_error(run_cli(*command, cwd=tmp_path))
         assert "needs module 'populations.R.payload'" in line
         assert "add --env-module populations.R.payload" in line
-    assert run_cli("list", cwd=tmp_path).returncode == 0
+    list_runs(tmp_path / "populations")
     assert run_cli("plot", "R", "--out", "R.png", cwd=tmp_path).returncode == 0
     for call in (evolve.load_run, evolve.evaluate, evolve.resume):
         with pytest.raises(evolve.UsageError, match="needs module 'populations.R.payload'"):
@@ -359,9 +344,8 @@ def sleepy_evaluating(marker):
 @pytest.fixture(scope="module")
 def sleepy_straight(tmp_path_factory):
     home = tmp_path_factory.mktemp("sleepy")
-    result = run_cli("run", *sleepy_evaluating(home / "never"), "--name", "z", cwd=home)
-    assert result.returncode == 0, result.stderr
-    return outcome(home / "populations" / "z")
+    slept = config_from_flags(*sleepy_evaluating(home / "never"))
+    return outcome(evolve.run(slept, name="z", directory=home).path)
 
 
 @pytest.mark.parametrize(

@@ -11,25 +11,18 @@ from helpers import (
     LONG_RUN,
     TESTS,
     alive,
+    as_flags,
     children_of,
     one_line_error,
     run_cli,
     start_cli,
     wait_for_rows,
 )
+from helpers import TINY as TINY_RUN
 
-TINY = [
-    "--generations",
-    "2",
-    "--pop-size",
-    "10",
-    "--episodes",
-    "2",
-    "--set",
-    "run.eval_episodes=3",
-    "--set",
-    "run.eval_every=2",
-]
+import evolve
+
+TINY = as_flags(TINY_RUN)
 
 
 def test_run_then_evaluate(tmp_path):
@@ -293,12 +286,24 @@ def test_a_negative_target_runs(tmp_path):
         ("huge_int_reward", "returned a reward 1000"),
     ],
 )
-def test_an_env_returning_unusable_values_is_exit_1_naming_env_and_value(tmp_path, mode, expected):
-    env = ["--env", "fake_envs:BadValues-v0", "--set", f"env.kwargs.mode='{mode}'"]
+def test_an_env_returning_unusable_values_fails_the_run_naming_env_and_value(
+    tmp_path, mode, expected
+):
+    bad = {"env.id": "fake_envs:BadValues-v0", "env.kwargs.mode": mode, "evaluation.workers": 1}
+    config = evolve.make_config(None, {**TINY_RUN, **bad})
+    with pytest.raises(evolve.RunFailure) as failed:
+        evolve.run(config, name="bad", directory=tmp_path)
+    line = str(failed.value)
+    assert "\n" not in line and line.startswith("environment fake_envs:BadValues-v0 returned"), line
+    assert expected in line
+
+
+def test_an_env_returning_unusable_values_is_exit_1_naming_env_and_value(tmp_path):
+    env = ["--env", "fake_envs:BadValues-v0", "--set", "env.kwargs.mode='shape'"]
     result = run_cli("run", *env, *TINY, "--workers", "1", "--name", "bad", cwd=tmp_path)
     line = one_line_error(result, code=1)
     assert line.startswith("evolve: error: environment fake_envs:BadValues-v0 returned"), line
-    assert expected in line
+    assert "returned an observation shaped (3,); its space is Box(" in line
 
 
 def test_the_final_line_gives_the_latest_heldout_return_even_from_an_earlier_generation(tmp_path):

@@ -1,29 +1,26 @@
 """The champion in motion: one episode rendered headless to an animated GIF."""
 
-import json
-
 import fake_envs  # noqa: F401  (the fake run's env module, named as a user would import it)
 import numpy as np
 import pytest
-from helpers import file_size_limit, run_cli
+from helpers import TINY, file_size_limit, one_line_error, run_cli
 from PIL import Image
 
+import evolve
 from evolve.errors import UsageError
 from evolve.viz import replay
-
-TINY = ["--generations", "2", "--pop-size", "10", "--episodes", "2", "--set", "run.eval_episodes=3"]
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     """A CartPole run (episodes cut at 60 steps, to keep the GIF small) and a fake-env run."""
     root = tmp_path_factory.mktemp("replay")
-    for args in (
-        ["--max-episode-steps", "60", "--name", "cart"],
-        ["--env", "fake_envs:Counter-v0", "--name", "fake"],
+    for name, more in (
+        ("cart", {"env.max_episode_steps": 60}),
+        ("fake", {"env.id": "fake_envs:Counter-v0"}),
     ):
-        result = run_cli("run", *TINY, "--backend", "serial", *args, cwd=root)
-        assert result.returncode == 0, result.stderr
+        config = evolve.make_config(None, {**TINY, "evaluation.backend": "serial", **more})
+        evolve.run(config, name=name, directory=root / "populations")
     return root
 
 
@@ -45,8 +42,7 @@ def test_replay_writes_an_animated_gif_of_the_evaluate_episode(runs):
     for noise in ("pygame", "XDG_RUNTIME_DIR", "ALSA", "Traceback"):  # headless and quiet
         assert noise not in result.stderr + result.stdout, result.stderr
     frames, durations = frames_of(runs / "out" / "cart.gif")
-    evaluated = run_cli("evaluate", "cart", "--episodes", "1", "--seed", "0", "--json", cwd=runs)
-    episode_return = json.loads(evaluated.stdout)["mean"]
+    episode_return = evolve.evaluate(runs / "populations" / "cart", episodes=1, seed=0)["mean"]
     steps = int(episode_return)  # CartPole: reward 1 per step
     assert len(frames) == steps + 1 > 10
     assert f"return {episode_return:.2f} in {steps} steps" in result.stdout
@@ -69,13 +65,6 @@ def test_record_streams_frames_with_the_running_return(runs):
     assert [s[3] for s in seen[:-1]] == [None] * episode.steps
     assert seen[-1][3] == episode.ending
     assert episode.seed != replay.record(runs / "populations" / "cart", seed=4).seed
-
-
-def one_line_error(result):
-    assert result.returncode == 2, result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
-    return lines[0]
 
 
 def test_bad_replays_are_one_line_and_exit_2(runs):
@@ -113,7 +102,7 @@ def test_bad_replay_arguments(runs, tmp_path, run, kwargs, expected):
 
 def test_a_gif_that_cannot_be_written_whole_leaves_the_previous_one_intact(runs, tmp_path):
     out = tmp_path / "cart.gif"
-    assert run_cli("replay", "cart", "--out", out, cwd=runs).returncode == 0
+    replay.replay_gif(runs / "populations" / "cart", out)
     before = out.read_bytes()
     assert len(before) > 20_000
     limit = file_size_limit(20_000)

@@ -1,6 +1,7 @@
 """Small envs with known faults, registered for tests (`--env fake_envs:Name-v0`)."""
 
 import ctypes
+import faulthandler
 import os
 import signal
 import time
@@ -97,6 +98,7 @@ class Faulty(Counter):
             if self.mode == "kill":
                 os.kill(os.getpid(), signal.SIGKILL)
             elif self.mode == "segv":
+                faulthandler.disable()  # a worker forked from pytest: no dump of its stack
                 ctypes.string_at(0)
             elif self.mode == "hang":
                 time.sleep(3600)

@@ -11,6 +11,7 @@ from helpers import (
     LONG_RUN,
     alive,
     children_of,
+    config_from_flags,
     history,
     one_line_error,
     run_cli,
@@ -44,29 +45,17 @@ def undisturbed(tmp_path_factory):
     home = tmp_path_factory.mktemp("undisturbed")
     marker = home / "already-faulted"
     marker.touch()
-    result = run_cli(
-        "run",
-        *RUN,
-        "--set",
-        f"env.kwargs.marker='{marker}'",
-        "--set",
-        "env.kwargs.mode='kill'",
-        "--name",
-        "u",
-        cwd=home,
-    )
-    assert result.returncode == 0, result.stderr
-    return history(home / "populations" / "u")
+    faulty = ("--set", f"env.kwargs.marker='{marker}'", "--set", "env.kwargs.mode='kill'")
+    return history(evolve.run(config_from_flags(*RUN, *faulty), name="u", directory=home).path)
 
 
 @pytest.mark.parametrize("mode", ["kill", "segv", "hang"])
 def test_a_worker_that_dies_or_hangs_once_is_replaced_and_results_are_identical(
-    tmp_path, undisturbed, mode
+    tmp_path, undisturbed, capsys, mode
 ):
     marker = tmp_path / "faulted"
     started = time.monotonic()
-    result = run_cli(
-        "run",
+    faulty = config_from_flags(
         *RUN,
         "--set",
         f"env.kwargs.marker='{marker}'",
@@ -74,15 +63,13 @@ def test_a_worker_that_dies_or_hangs_once_is_replaced_and_results_are_identical(
         f"env.kwargs.mode='{mode}'",
         "--set",
         "evaluation.chunk_timeout=3",
-        "--name",
-        "f",
-        cwd=tmp_path,
     )
-    assert result.returncode == 0, result.stderr
+    run = evolve.run(faulty, name="f", directory=tmp_path / "populations")
+    stderr = capsys.readouterr().err
     assert marker.exists(), "the fault should have happened"
     expected = {"kill": "SIGKILL", "segv": "SIGSEGV", "hang": "deadline"}[mode]
-    assert expected in result.stderr and "retrying" in result.stderr
-    assert history(tmp_path / "populations" / "f") == undisturbed
+    assert expected in stderr and "retrying" in stderr, stderr
+    assert history(run.path) == undisturbed
     print(f"{mode}: recovered run took {time.monotonic() - started:.1f} s")
 
 

@@ -7,7 +7,7 @@ import shutil
 
 import numpy as np
 import pytest
-from helpers import run_cli, signed
+from helpers import config_from_flags, one_line_error, run_cli, signed
 from matplotlib.colors import to_hex
 
 import evolve
@@ -25,8 +25,7 @@ FORMATS = {".png": b"\x89PNG", ".svg": b"<?xml", ".pdf": b"%PDF"}
 def cwd(tmp_path_factory):
     """A directory holding a small NEAT run `n` (several species, a hidden node) and a GA run `g`."""
     cwd = tmp_path_factory.mktemp("neat-plots")
-    result = run_cli(
-        "run",
+    config = config_from_flags(
         "--algo",
         "neat",
         "--generations",
@@ -43,11 +42,8 @@ def cwd(tmp_path_factory):
         "neat.compatibility_threshold=1.5",
         "--set",
         "neat.node_add_prob=0.7",
-        "--name",
-        "n",
-        cwd=cwd,
     )
-    assert result.returncode == 0, result.stderr
+    evolve.run(config, name="n", directory=cwd / "populations")
     ga = ["run", "--generations", "1", "--pop-size", "4", "--episodes", "1", "--target", "inf"]
     dirs = ["--backend", "serial", "--dir", str(cwd / "populations"), "--name", "g", "--quiet"]
     assert cli.main([*ga, *dirs]) == 0
@@ -251,13 +247,6 @@ def test_cli_writes_each_format(cwd, monkeypatch, capsys):
             assert cli.main(["plot", "n", f"--{what}", "--out", str(out)]) == 0
             assert capsys.readouterr().out == f"wrote {out}\n"
             assert out.read_bytes().startswith(magic)
-
-
-def one_line_error(result):
-    assert result.returncode == 2, result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
-    return lines[0]
 
 
 def test_cli_misuse_is_one_line_and_exit_2(cwd, monkeypatch, capsys):

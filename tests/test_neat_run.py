@@ -4,7 +4,9 @@ import json
 from pathlib import Path
 
 import pytest
-from helpers import one_line_error, run_cli
+from helpers import config_from_flags, one_line_error, run_cli
+
+import evolve
 
 INI = Path(__file__).parent / "data" / "neat-single-pole.ini"
 
@@ -30,8 +32,7 @@ def test_neat_solves_cartpole_and_its_champion_passes_100_held_out_episodes(tmp_
 
 
 def test_a_standard_neat_python_file_runs_unchanged(tmp_path):
-    result = run_cli(
-        "run",
+    config = config_from_flags(
         "--algo",
         "neat",
         "--neat-config",
@@ -44,16 +45,12 @@ def test_a_standard_neat_python_file_runs_unchanged(tmp_path):
         "inf",
         "--set",
         "run.eval_episodes=3",
-        "--name",
-        "ini",
-        cwd=tmp_path,
     )
-    assert result.returncode == 0, result.stderr
-    text = (tmp_path / "populations" / "ini" / "config.toml").read_text()
+    run = evolve.run(config, name="ini", directory=tmp_path / "populations")
+    text = (run.path / "config.toml").read_text()
     assert "pop_size = 50" in text and 'activation_default = "sigmoid"' in text
     assert "outputs = 1" in text and 'config_file = ""' in text  # resolved: resume needs no file
-    resumed = run_cli("resume", "ini", "--generations", "3", cwd=tmp_path)
-    assert resumed.returncode == 0, resumed.stderr
+    assert evolve.resume(run, generations=3).outcome.generations == 3
 
 
 @pytest.mark.parametrize(

@@ -9,7 +9,14 @@ import warnings
 
 import numpy as np
 import pytest
-from helpers import LONG_RUN, file_size_limit, run_cli, start_cli, wait_for_rows
+from helpers import (
+    LONG_RUN,
+    file_size_limit,
+    one_line_error,
+    run_cli,
+    start_cli,
+    wait_for_rows,
+)
 from matplotlib.colors import to_rgba
 
 from evolve import style
@@ -310,13 +317,6 @@ def test_aggregate_of_a_generation_every_run_failed_is_a_gap_without_warnings(tm
     mean = by_gid(fig, "group0:mean").get_ydata()
     assert np.isnan(mean[2]) and not np.isnan(mean[[0, 1, 3]]).any()
     assert not np.isnan(by_gid(fig, "group0:best").get_ydata()).any()
-
-
-def one_line_error(result):
-    assert result.returncode == 2, result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
-    return lines[0]
 
 
 def test_cli_default_output_and_dir(tmp_path):

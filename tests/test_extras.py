@@ -7,6 +7,8 @@ whether or not they are installed here.
 import pytest
 from helpers import one_line_error, run_cli, without_modules
 
+import evolve
+
 MUJOCO = "MuJoCo is not installed: pip install 'evolve-gym[mujoco]'"
 BOX2D = "Box2D is not installed: pip install 'evolve-gym[box2d]'"
 
@@ -15,9 +17,10 @@ BOX2D = "Box2D is not installed: pip install 'evolve-gym[box2d]'"
 def saved(tmp_path_factory):
     """A populations folder with `hopper`, a run saved on Hopper-v5 (made as a CartPole run)."""
     root = tmp_path_factory.mktemp("extras")
-    made = run_cli("run", "--name", "hopper", "--generations", "1", "--pop-size", "4", cwd=root)
-    assert made.returncode == 0, made.stderr
-    config = root / "populations" / "hopper" / "config.toml"
+    cartpole = evolve.make_config(None, {"run.generations": 1, "ga.pop_size": 4})
+    config = (
+        evolve.run(cartpole, name="hopper", directory=root / "populations").path / "config.toml"
+    )
     config.write_text(config.read_text().replace('id = "CartPole-v1"', 'id = "Hopper-v5"'))
     return root
 

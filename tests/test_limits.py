@@ -9,7 +9,7 @@ import time
 from contextlib import contextmanager
 
 import pytest
-from helpers import one_line_error, run_cli
+from helpers import config_from_flags, one_line_error, run_cli
 
 import evolve
 from evolve.core import memory, runner, selected
@@ -29,8 +29,8 @@ from evolve.evaluation.pool import WorkerPool
     ],
 )
 def test_a_deadline_longer_than_a_wait_call_accepts_runs(tmp_path, flags):
-    result = run_cli("run", "--generations", "1", "--workers", "1", "--quiet", *flags, cwd=tmp_path)
-    assert result.returncode == 0, result.stderr
+    config = config_from_flags("--generations", "1", "--workers", "1", *flags)
+    assert evolve.run(config, directory=tmp_path).outcome.generations == 1
 
 
 def _square(x):
@@ -53,11 +53,10 @@ def test_the_pool_starts_no_more_workers_than_it_has_tasks():
         pool.close()
 
 
-def test_thousands_of_workers_for_four_individuals_start_four_and_warn(tmp_path):
-    args = ("--workers", "3000", "--pop-size", "4", "--generations", "2", "--quiet")
-    result = run_cli("run", *args, cwd=tmp_path, timeout=30)
-    assert result.returncode == 0, result.stderr
-    assert f"evaluation.workers = 3000 on {os.cpu_count()} cores" in result.stderr
+def test_thousands_of_workers_for_four_individuals_start_four_and_warn(tmp_path, capsys):
+    config = config_from_flags("--workers", "3000", "--pop-size", "4", "--generations", "2")
+    evolve.run(config, directory=tmp_path)
+    assert f"evaluation.workers = 3000 on {os.cpu_count()} cores" in capsys.readouterr().err
 
 
 class _Server(socketserver.ThreadingTCPServer):

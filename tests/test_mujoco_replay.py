@@ -12,8 +12,9 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from helpers import one_line_error, run_cli, setup_for
+from helpers import config_from_flags, one_line_error, run_cli, setup_for
 
+import evolve
 from evolve.evaluation import Evaluator, PlayOptions
 from evolve.policies.normalization import Moments, ObsStats
 from evolve.viz import headless
@@ -60,18 +61,8 @@ def test_evolves_returns_are_gymnasiums_for_a_normalised_linear_policy(env_id):
 def hopper(tmp_path_factory):
     """A populations folder with `hop`, a one-generation Hopper-v5 run of 20-step episodes."""
     root = tmp_path_factory.mktemp("hopper")
-    made = run_cli(
-        "run",
-        "hopper",
-        "--name",
-        "hop",
-        "--generations",
-        "1",
-        "--max-episode-steps",
-        "20",
-        cwd=root,
-    )
-    assert made.returncode == 0, made.stderr
+    config = config_from_flags("hopper", "--generations", "1", "--max-episode-steps", "20")
+    evolve.run(config, name="hop", directory=root / "populations")
     return root
 
 

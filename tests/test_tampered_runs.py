@@ -84,15 +84,17 @@ def test_broken_checkpoints_never_push_intact_ones_out(here, made_runs, straight
     resume_here(generations=9)
 
 
-def test_a_broken_checkpoint_a_resume_skips_is_named_once(tmp_path, straight_state_runs, caplog):
-    run = evolve.run(state_config("ga", 4), name="ga", directory=tmp_path)
-    planted = run.path / "checkpoints" / "gen-000005.evolve"  # tried first, and pruned past
+def test_a_broken_checkpoint_a_resume_skips_is_named_once(
+    tmp_path, made_runs, straight_state_runs, caplog
+):
+    run_dir = made_runs(state_run("ga", 4), "ga", tmp_path)
+    planted = run_dir / "checkpoints" / "gen-000005.evolve"  # tried first, and pruned past
     planted.write_bytes(b"junk\n")
-    evolve.resume(run, generations=8)
+    evolve.resume(run_dir, generations=8)
     named = [r.getMessage() for r in caplog.records if planted.name in r.getMessage()]
     assert len(named) == 1 and named[0].startswith("skipping checkpoint"), named
     assert planted.read_bytes() == b"junk\n"  # left in place
-    assert outcome(run.path) == straight_state_runs["ga"]
+    assert outcome(run_dir) == straight_state_runs["ga"]
 
 
 # -- a malformed newest checkpoint is skipped (item 8) ----------------------------------------
@@ -167,29 +169,24 @@ STATE_RUNS = {  # tiny in-process runs, 4 generations of 8 (checkpoints at 0, 2,
 }
 
 
-def state_config(kind, generations):
-    return evolve.make_config(
-        None,
-        {
-            **STATE_RUNS[kind],
-            "run.generations": generations,
-            "run.checkpoint_every": 2,
-            "run.target": float("inf"),
-            "env.max_episode_steps": 60,
-            "evaluation.episodes": 2,
-            "evaluation.backend": "serial",
-        },
-    )
+def state_run(kind, generations):
+    """The overrides of a `STATE_RUNS` run of `generations` generations."""
+    return {
+        **STATE_RUNS[kind],
+        "run.generations": generations,
+        "run.checkpoint_every": 2,
+        "run.target": float("inf"),
+        "env.max_episode_steps": 60,
+        "evaluation.episodes": 2,
+        "evaluation.backend": "serial",
+    }
 
 
 @pytest.fixture(scope="module")
-def straight_state_runs(tmp_path_factory):
+def straight_state_runs(tmp_path_factory, made_runs):
     """Each kind of `STATE_RUNS`, 8 generations undisturbed: its outcome."""
     home = tmp_path_factory.mktemp("state")
-    return {
-        kind: outcome(evolve.run(state_config(kind, 8), name=kind, directory=home).path)
-        for kind in STATE_RUNS
-    }
+    return {kind: outcome(made_runs(state_run(kind, 8), kind, home)) for kind in STATE_RUNS}
 
 
 def with_array(name, change):
@@ -313,16 +310,18 @@ OUT_OF_RANGE = {  # (run kind, damage, what the warning says)
 
 
 @pytest.mark.parametrize("damage", sorted(OUT_OF_RANGE))
-def test_state_no_run_makes_is_named_and_skipped(tmp_path, straight_state_runs, caplog, damage):
+def test_state_no_run_makes_is_named_and_skipped(
+    tmp_path, made_runs, straight_state_runs, caplog, damage
+):
     kind, change, says = OUT_OF_RANGE[damage]
-    run = evolve.run(state_config(kind, 4), name=kind, directory=tmp_path)
-    newest = checkpoint.path_for(run.path, 4)
+    run_dir = made_runs(state_run(kind, 4), kind, tmp_path)
+    newest = checkpoint.path_for(run_dir, 4)
     change(newest)
-    evolve.resume(run, generations=8)
+    evolve.resume(run_dir, generations=8)
     skipped = [r.getMessage() for r in caplog.records if "skipping checkpoint" in r.getMessage()]
     assert len(skipped) == 1 and skipped[0].startswith(f"skipping checkpoint {newest}: "), skipped
     assert says in skipped[0]
-    assert outcome(run.path) == straight_state_runs[kind]
+    assert outcome(run_dir) == straight_state_runs[kind]
 
 
 def with_junk_array(path):
@@ -359,18 +358,20 @@ BROKEN_CHAMPIONS = {  # (damage, what the warning says)
 
 
 @pytest.mark.parametrize("damage", sorted(BROKEN_CHAMPIONS))
-def test_a_resume_never_copies_a_broken_champion_over_the_good_one(tmp_path, caplog, damage):
+def test_a_resume_never_copies_a_broken_champion_over_the_good_one(
+    tmp_path, made_runs, caplog, damage
+):
     change, says = BROKEN_CHAMPIONS[damage]
-    run = evolve.run(state_config("ga", 4), name="done", directory=tmp_path)
-    before = outcome(run.path)
-    newest = checkpoint.path_for(run.path, 4)
+    run_dir = made_runs(state_run("ga", 4), "done", tmp_path)
+    before = outcome(run_dir)
+    newest = checkpoint.path_for(run_dir, 4)
     change(newest)
-    evolve.resume(run)  # nothing left to run: it falls back to generation 2 and runs 2 and 3
+    evolve.resume(run_dir)  # nothing left to run: it falls back to generation 2 and runs 2 and 3
     skipped = [r.getMessage() for r in caplog.records if "skipping checkpoint" in r.getMessage()]
     assert len(skipped) == 1 and skipped[0].startswith(f"skipping checkpoint {newest}: "), skipped
     assert says in skipped[0]
-    assert outcome(run.path) == before
-    assert np.isfinite(evolve.evaluate(run, episodes=2)["mean"])
+    assert outcome(run_dir) == before
+    assert np.isfinite(evolve.evaluate(run_dir, episodes=2)["mean"])
 
 
 # -- resume refuses an edited config.toml (item 5) ----------------------------------------------
@@ -413,20 +414,19 @@ def test_the_cli_refuses_an_edited_config_in_one_line(tmp_path, made_runs):
     assert says in one_line_error(run_cli("evaluate", "t", "--episodes", "2", cwd=tmp_path))
 
 
-def test_replay_and_load_run_refuse_an_edited_config_as_evaluate_does(tmp_path):
+def test_replay_and_load_run_refuse_an_edited_config_as_evaluate_does(tmp_path, made_runs):
     from evolve.viz import replay
 
-    run = evolve.run(state_config("ga", 2), name="g", directory=tmp_path)
-    edit(run.path, "max_episode_steps = 60", "max_episode_steps = 3")
+    run_dir = made_runs(state_run("ga", 2), "g", tmp_path)
+    edit(run_dir, "max_episode_steps = 60", "max_episode_steps = 3")
     says = "env.max_episode_steps = 3, but run g was made with env.max_episode_steps = 60"
     for play in (replay.record, lambda path: evolve.load_run(path).champion()):
         with pytest.raises(evolve.UsageError, match=says):
-            play(run.path)
+            play(run_dir)
 
 
-def test_a_normalising_champion_stripped_of_its_filter_is_refused_naming_it(tmp_path):
-    run = evolve.run(state_config("ga-normalising", 2), name="n", directory=tmp_path)
-    path = run.path / rundir.CHAMPION_FILE
+def test_a_normalising_champion_stripped_of_its_filter_is_refused_naming_it(tmp_path, made_runs):
+    path = made_runs(state_run("ga-normalising", 2), "n", tmp_path) / rundir.CHAMPION_FILE
     arrays, header = store.load(path, "champion")
     header.pop("sha256", None)
     buffer = io.BytesIO()

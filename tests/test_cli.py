@@ -77,18 +77,8 @@ def test_module_colon_id_env_with_serial_backend(tmp_path):
         cwd=tmp_path,
     )
     assert result.returncode == 0, result.stderr
-    result = run_cli(
-        "run",
-        "--env",
-        "fake_envs:Counter-v0",
-        *TINY,
-        "--workers",
-        "2",
-        "--name",
-        "fake2",
-        cwd=tmp_path,
-    )
-    assert result.returncode == 0, result.stderr
+    workers = {"env.id": "fake_envs:Counter-v0", "evaluation.workers": 2}
+    evolve.run(evolve.make_config(None, {**TINY_RUN, **workers}), name="fake2", directory=tmp_path)
 
 
 @pytest.mark.parametrize(
@@ -124,38 +114,23 @@ def test_existing_run_name_is_refused(tmp_path):
     assert "already exists" in one_line_error(run_cli("run", "--name", "taken", cwd=tmp_path))
 
 
-def test_env_that_raises_exits_1_naming_env_and_message(tmp_path):
-    result = run_cli(
-        "run",
-        "--env",
-        "fake_envs:Raising-v0",
-        *TINY,
-        "--workers",
-        "2",
-        "--name",
-        "boom",
-        cwd=tmp_path,
-    )
-    line = one_line_error(result, code=1)
-    assert "fake_envs:Raising-v0" in line and "boom in step" in line
-    assert "Traceback" in (tmp_path / "populations" / "boom" / "run.log").read_text()
+def test_env_that_raises_fails_the_run_naming_env_and_message(tmp_path):
+    raising = {"env.id": "fake_envs:Raising-v0", "evaluation.workers": 2}
+    with pytest.raises(evolve.RunFailure) as failed:
+        evolve.run(
+            evolve.make_config(None, {**TINY_RUN, **raising}), name="boom", directory=tmp_path
+        )
+    line = str(failed.value)
+    assert "\n" not in line and "fake_envs:Raising-v0" in line and "boom in step" in line
+    assert "Traceback" in (tmp_path / "boom" / "run.log").read_text()
 
 
-def test_nan_individuals_are_warned_about_and_the_run_goes_on(tmp_path):
-    result = run_cli(
-        "run",
-        "--env",
-        "fake_envs:NaNLate-v0",
-        *TINY,
-        "--backend",
-        "serial",
-        "--name",
-        "nan",
-        cwd=tmp_path,
-    )
-    assert result.returncode == 0, result.stderr
-    assert "failed on fake_envs:NaNLate-v0: NaN/inf in the observation" in result.stderr
-    rows = (tmp_path / "populations" / "nan" / "history.csv").read_text().splitlines()[1:]
+def test_nan_individuals_are_warned_about_and_the_run_goes_on(tmp_path, capsys):
+    nan = {"env.id": "fake_envs:NaNLate-v0", "evaluation.backend": "serial"}
+    evolve.run(evolve.make_config(None, {**TINY_RUN, **nan}), name="nan", directory=tmp_path)
+    stderr = capsys.readouterr().err
+    assert "failed on fake_envs:NaNLate-v0: NaN/inf in the observation" in stderr
+    rows = (tmp_path / "nan" / "history.csv").read_text().splitlines()[1:]
     assert any(int(row.split(",")[9]) > 0 for row in rows)
 
 

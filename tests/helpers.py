@@ -3,7 +3,6 @@
 import hashlib
 import io
 import json
-import math
 import os
 import subprocess
 import sys
@@ -15,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pytest
 
+from evolve.config.toml import toml_value
 from evolve.core import store
 from evolve.envs import describe
 from evolve.errors import UsageError
@@ -38,17 +38,6 @@ TINY = {
     "run.eval_episodes": 3,
     "run.eval_every": 2,
 }
-
-
-def toml_value(value: object) -> str:
-    """`value` as TOML writes it (what `--set KEY=VALUE` reads)."""
-    if isinstance(value, bool):
-        return str(value).lower()
-    if isinstance(value, float) and math.isinf(value):
-        return "inf" if value > 0 else "-inf"
-    if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(map(toml_value, value)) + "]"
-    return json.dumps(value) if isinstance(value, str) else repr(value)
 
 
 def as_flags(overrides: Mapping[str, object]) -> list[str]:

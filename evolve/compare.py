@@ -36,7 +36,8 @@ from evolve.config import Config, load_file
 from evolve.core import rundir
 from evolve.core.results import read_history
 from evolve.errors import RunFailure, UsageError
-from evolve.evaluation.pool import TaskLost, WorkerPool
+from evolve.evaluation.pool import WorkerPool
+from evolve.evaluation.scheduler import TaskLost
 from evolve.style import FIGURE_LEGEND, STYLE, colours
 from evolve.viz.panels import CROWDED, by_family, grid
 from evolve.viz.seeds import SeedBand, SeedCurve, band, draw, draw_context

@@ -22,8 +22,9 @@ import numpy as np
 from evolve.envs import import_env_module, lockstep
 from evolve.errors import RunFailure, UsageError, install_hint
 from evolve.evaluation.chunks import chunk_bounds
-from evolve.evaluation.pool import TaskLost, WorkerPool
+from evolve.evaluation.pool import WorkerPool
 from evolve.evaluation.rollout import Episodes, Seeds, Trajectory, play
+from evolve.evaluation.scheduler import TaskLost
 from evolve.evaluation.setup import Setup
 from evolve.policies.base import Batch
 from evolve.policies.normalization import Moments, ObsFilter

@@ -3,8 +3,7 @@
 `concurrent.futures.ProcessPoolExecutor` breaks as a whole when one worker dies, and
 `multiprocessing.Pool.map` waits forever. Here each worker has its own pipe, so the pool knows which
 task each worker runs: a worker that dies (SIGKILL, OOM kill, segfault) or overruns the task
-deadline is replaced, and its task is given again, up to `retries` more times. Tasks are pure
-functions of their arguments, so a retried task returns exactly what the first attempt would have.
+deadline is replaced, and `scheduler.run_tasks` gives its task again, up to `retries` more times.
 Workers watch their parent and exit when it is gone.
 """
 
@@ -14,29 +13,18 @@ import os
 import signal
 import threading
 import time
-from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
-from typing import Any, TypeVar, cast
+from typing import Any, TypeVar
 
 from evolve.errors import RunFailure
+from evolve.evaluation.scheduler import Done, Lost, run_tasks
 
 log = logging.getLogger("evolve.evaluation.pool")
 T = TypeVar("T")  # what a task returns
 MAX_WAIT = 3600.0  # seconds of one wait for results; a longer deadline is waited for in several
-
-
-class TaskLost(RunFailure):
-    """A task killed or hung its worker more times than the retries allow."""
-
-    def __init__(self, index: int, attempts: int, reason: str) -> None:
-        super().__init__(index, attempts, reason)
-        self.index, self.attempts, self.reason = index, attempts, reason
-
-    def __str__(self) -> str:
-        return f"task {self.index} failed {self.attempts} times: {self.reason}"
 
 
 def _watch_parent(parent: int) -> None:
@@ -56,19 +44,18 @@ def _worker_main(
         message = conn.recv()
         if message is None:
             return
-        index, fn, args = message
+        fn, args = message
         try:
-            conn.send((index, True, fn(*args)))
+            conn.send((True, fn(*args)))
         except Exception as exc:  # the task's own error: the caller decides what it means
-            conn.send((index, False, exc))
+            conn.send((False, exc))
 
 
 @dataclass
 class _Slot:
     process: BaseProcess
     conn: Connection
-    task: int | None = None
-    started: float = 0.0
+    busy: bool = False
 
 
 def _describe_exit(process: BaseProcess) -> str:
@@ -131,74 +118,61 @@ class WorkerPool:
             TaskLost: a task killed its worker, or overran `deadline` seconds, `retries + 1` times.
             Exception: whatever a task raised, re-raised here.
         """
-        results: list[T | None] = [None] * len(tasks)
-        pending = deque(range(len(tasks)))
-        attempts = [0] * len(tasks)
-        done = 0
+        for i, slot in enumerate(self._slots):  # still on a task of a map that raised: abandoned
+            if slot.busy:
+                self._replace(i)
         while len(self._slots) < min(self.size, len(tasks)):
             self._slots.append(self._start())
-        while done < len(tasks):
-            for i, slot in enumerate(self._slots):
-                if slot.task is None and pending:
-                    self._give(i, pending.popleft(), fn, tasks)
-            busy = [i for i, s in enumerate(self._slots) if s.task is not None]
-            now = time.monotonic()
-            wake = min(self._slots[i].started + deadline for i in busy)
-            timeout = min(max(0.0, wake - now), MAX_WAIT)  # longer overflows the wait call
-            ready = set(
-                wait(
-                    [self._slots[i].conn for i in busy]
-                    + [self._slots[i].process.sentinel for i in busy],
-                    timeout,
-                )
-            )
-            for i in busy:
-                slot = self._slots[i]
-                task = slot.task
-                if task is None:
-                    raise RuntimeError("a busy worker slot has no task")
-                reason = None
-                if slot.conn in ready:
-                    try:
-                        index, ok, value = slot.conn.recv()
-                    except (EOFError, OSError):
-                        reason = _describe_exit(slot.process)
-                    else:
-                        if not ok:
-                            raise value
-                        results[index], slot.task = value, None
-                        done += 1
-                        if on_result is not None:
-                            on_result(index, value)
-                        continue
-                elif slot.process.sentinel in ready:
-                    slot.process.join()
-                    reason = _describe_exit(slot.process)
-                elif time.monotonic() - slot.started > deadline:
-                    reason = f"no result within the {deadline:g} s deadline (worker killed)"
-                if reason is None:
-                    continue
-                attempts[task] += 1
-                self._replace(i)
-                if attempts[task] > self.retries:
-                    raise TaskLost(task, attempts[task], reason)
-                log.warning("task %d: %s; retrying", task, reason)
-                pending.appendleft(task)
-        return cast("list[T]", results)  # every slot filled
+        return run_tasks(self, fn, tasks, deadline, self.retries, log, on_result)
 
-    def _give(
-        self, i: int, task: int, fn: Callable[..., Any], tasks: Sequence[tuple[Any, ...]]
-    ) -> None:
+    # -- the scheduler's slots (`scheduler.Slots`) -------------------------------------------
+
+    def free(self) -> Sequence[int]:
+        """The idle workers."""
+        return [i for i, slot in enumerate(self._slots) if not slot.busy]
+
+    def submit(self, slot: int, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
+        """Send the task to the worker; one that died while idle is replaced first."""
         for _ in range(2):
-            slot = self._slots[i]
             try:
-                slot.conn.send((task, fn, tasks[task]))
+                self._slots[slot].conn.send((fn, args))
             except (BrokenPipeError, OSError):  # it died while idle: replace it, no attempt lost
-                self._replace(i)
+                self._replace(slot)
                 continue
-            slot.task, slot.started = task, time.monotonic()
+            self._slots[slot].busy = True
             return
-        raise RunFailure(f"cannot start a worker process for task {task}")
+        raise RunFailure("cannot start a worker process")
+
+    def wait(self, busy: Sequence[int], wake: float) -> dict[int, Done[Any] | Lost]:
+        """Results and deaths of the busy workers, until the first arrives or `wake`."""
+        timeout = min(max(0.0, wake - time.monotonic()), MAX_WAIT)  # longer overflows the wait
+        slots = [self._slots[i] for i in busy]
+        ready = set(wait([s.conn for s in slots] + [s.process.sentinel for s in slots], timeout))
+        outcomes: dict[int, Done[Any] | Lost] = {}
+        for i, slot in zip(busy, slots, strict=True):
+            if slot.conn in ready:
+                try:
+                    ok, value = slot.conn.recv()
+                except (EOFError, OSError):
+                    outcomes[i] = Lost(_describe_exit(slot.process))
+                    continue
+                if not ok:
+                    raise value
+                slot.busy = False
+                outcomes[i] = Done(value)
+            elif slot.process.sentinel in ready:
+                slot.process.join()
+                outcomes[i] = Lost(_describe_exit(slot.process))
+        return outcomes
+
+    def stop(self, slot: int) -> str:
+        """Kill the worker."""
+        self._slots[slot].process.kill()
+        return "worker killed"
+
+    def recover(self, slot: int) -> None:
+        """Replace the worker by a new one."""
+        self._replace(slot)
 
     def kill(self) -> None:
         """Kill every worker at once."""
@@ -210,7 +184,7 @@ class WorkerPool:
         """Ask idle workers to exit, kill busy ones, and wait for all of them."""
         for slot in self._slots:
             try:
-                if slot.task is None:
+                if not slot.busy:
                     slot.conn.send(None)
                 else:
                     slot.process.kill()

@@ -1,10 +1,11 @@
 """Evaluation on Ray: actors that keep their envs between generations, on one machine or a cluster.
 
 `RayPool` has the interface of `pool.WorkerPool` (`map`, `kill`, `close`, `TaskLost` after the
-retries). Each actor runs the pool's initializer once (evaluation's module-global `Worker`: envs and
-policy layout) and then plays chunks; `map` keeps every actor busy, giving the next chunk to
-whichever finished (`ray.wait`), and returns the results in task order. A task is a pure function of
-its arguments, so the results are bit-identical to the process backend's.
+retries) and shares its retry loop (`scheduler.run_tasks`). Each actor runs the pool's initializer
+once (evaluation's module-global `Worker`: envs and policy layout) and then plays chunks; `map` keeps
+every actor busy, giving the next chunk to whichever finished (`ray.wait`), and returns the results
+in task order. A task is a pure function of its arguments, so the results are bit-identical to the
+process backend's.
 
 Faults. Actors hold one CPU each and are created with `max_restarts=-1`: Ray builds a lost worker
 (and its envs) again wherever a CPU is free, however often that happens. A chunk whose worker died,
@@ -36,15 +37,14 @@ import re
 import signal
 import threading
 import time
-from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any, TypeVar, cast
+from typing import Any, TypeVar
 
 from evolve.errors import RunFailure, UsageError, install_hint
 from evolve.evaluation import ray_start
-from evolve.evaluation.pool import TaskLost
+from evolve.evaluation.scheduler import Done, Lost, run_tasks
 
 log = logging.getLogger("evolve.ray")
 T = TypeVar("T")  # what a task returns
@@ -136,9 +136,7 @@ class _Slot:
     ready: bool = False
     ping: Any = None  # the ObjectRef of a pending readiness check
     ping_at: float = 0.0  # when to send the next check
-    task: int | None = None
     ref: Any = None  # the ObjectRef of the task's result
-    started: float = 0.0
 
 
 class _ToLog(logging.Handler):
@@ -244,6 +242,7 @@ class RayPool:
         self.retries = retries
         self.address = address
         self._slots: list[_Slot] = []
+        self._patience = MIN_WAIT_FOR_WORKERS  # seconds with no actor ready before giving up
         self._owns_ray = False
         self._ray: Any = None
         self._ray_logger: logging.Logger | None = None
@@ -395,62 +394,78 @@ class RayPool:
             RunFailure: no actor was ready for `deadline` seconds (2 minutes at least).
             Exception: whatever a task (or the initializer) raised, re-raised here.
         """
+        self._patience = max(deadline, MIN_WAIT_FOR_WORKERS)
+        return run_tasks(self, fn, tasks, deadline, self.retries, log, on_result)
+
+    # -- the scheduler's slots (`scheduler.Slots`) -------------------------------------------
+
+    def free(self) -> Sequence[int]:
+        """The ready actors; a readiness check goes to each other one that is due for it.
+
+        Raises:
+            RunFailure: no actor has been ready for the map's patience.
+        """
+        now = time.monotonic()
+        for slot in self._slots:
+            if not slot.ready and slot.ping is None and now >= slot.ping_at:
+                slot.ping = slot.actor.ready.remote()
+        self._check_available(now)
+        return [i for i, slot in enumerate(self._slots) if slot.ready]
+
+    def submit(self, slot: int, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
+        """Queue the task on the actor (a task left from a map that raised runs first)."""
+        self._slots[slot].ref = self._slots[slot].actor.run.remote(fn, args)
+
+    def wait(self, busy: Sequence[int], wake: float) -> dict[int, Done[Any] | Lost]:
+        """Results of the busy actors and answers to readiness checks, until one or `wake`.
+
+        Waits a second at most, so that restarted actors' checks are sent on time.
+        """
         ray = self._ray
-        for slot in self._slots:  # a task left from a map that raised: the actor finishes it first
-            slot.task = slot.ref = None
-        results: list[T | None] = [None] * len(tasks)
-        pending = deque(range(len(tasks)))
-        attempts = [0] * len(tasks)
-        done = 0
-        while done < len(tasks):
-            now = time.monotonic()
-            for slot in self._slots:
-                if slot.ready and slot.task is None and pending:
-                    task = pending.popleft()
-                    slot.task, slot.started = task, now
-                    slot.ref = slot.actor.run.remote(fn, tasks[task])
-                elif not slot.ready and slot.ping is None and now >= slot.ping_at:
-                    slot.ping = slot.actor.ready.remote()
-            self._check_available(deadline, now)
-            refs = [s.ref for s in self._slots if s.task is not None]
-            refs += [s.ping for s in self._slots if s.ping is not None]
-            wake = [s.started + deadline for s in self._slots if s.task is not None]
-            wake += [s.ping_at for s in self._slots if not s.ready and s.ping is None]
-            timeout = min(max(0.0, min(wake, default=now + 1.0) - now), 1.0)
-            if refs:
-                ready = set(_unmasked(ray.wait, refs, num_returns=1, timeout=timeout)[0])
-            else:
-                time.sleep(timeout)
-                ready = set()
-            for slot in self._slots:
-                if slot.ping is not None and slot.ping in ready:
-                    self._pinged(slot)
-                if slot.task is None:
-                    continue
-                task = slot.task
-                if slot.ref in ready:
-                    try:
-                        ok, value, records = _unmasked(ray.get, slot.ref)
-                    except ray.exceptions.RayTaskError as exc:  # raised around the task itself
-                        cause = getattr(exc, "cause", None)
-                        raise cause if isinstance(cause, Exception) else exc from None
-                    except ray.exceptions.RayError as exc:
-                        self._lost(slot, pending, attempts, _describe(exc))
-                        continue
-                    for record in records:
-                        logging.getLogger(record.name).handle(record)
-                    if not ok:
-                        raise value
-                    results[task] = value
-                    slot.task = slot.ref = None
-                    done += 1
-                    if on_result is not None:
-                        on_result(task, value)
-                elif time.monotonic() - slot.started > deadline:
-                    ray.kill(slot.actor, no_restart=False)
-                    reason = f"no result within the {deadline:g} s deadline (Ray worker killed)"
-                    self._lost(slot, pending, attempts, reason)
-        return cast("list[T]", results)  # every slot filled
+        now = time.monotonic()
+        refs = [self._slots[i].ref for i in busy]
+        refs += [s.ping for s in self._slots if s.ping is not None]
+        wakes = [wake] + [s.ping_at for s in self._slots if not s.ready and s.ping is None]
+        timeout = min(max(0.0, min(wakes) - now), 1.0)
+        if refs:
+            ready = set(_unmasked(ray.wait, refs, num_returns=1, timeout=timeout)[0])
+        else:
+            time.sleep(timeout)
+            ready = set()
+        for slot in self._slots:
+            if slot.ping is not None and slot.ping in ready:
+                self._pinged(slot)
+        outcomes: dict[int, Done[Any] | Lost] = {}
+        for i in busy:
+            slot = self._slots[i]
+            if slot.ref not in ready:
+                continue
+            try:
+                ok, value, records = _unmasked(ray.get, slot.ref)
+            except ray.exceptions.RayTaskError as exc:  # raised around the task itself
+                cause = getattr(exc, "cause", None)
+                raise cause if isinstance(cause, Exception) else exc from None
+            except ray.exceptions.RayError as exc:
+                outcomes[i] = Lost(_describe(exc))
+                continue
+            for record in records:
+                logging.getLogger(record.name).handle(record)
+            if not ok:
+                raise value
+            slot.ref = None
+            outcomes[i] = Done(value)
+        return outcomes
+
+    def stop(self, slot: int) -> str:
+        """Kill the actor; Ray restarts it."""
+        self._ray.kill(self._slots[slot].actor, no_restart=False)
+        return "Ray worker killed"
+
+    def recover(self, slot: int) -> None:
+        """Take the actor out of service until it answers a readiness check."""
+        state = self._slots[slot]
+        state.ref = state.ping = None
+        state.ready, state.ping_at = False, time.monotonic()
 
     def _pinged(self, slot: _Slot) -> None:
         ray = self._ray
@@ -466,22 +481,9 @@ class RayPool:
             slot.ready = True
         slot.ping = None
 
-    def _lost(self, slot: _Slot, pending: deque[int], attempts: list[int], reason: str) -> None:
-        """The slot's task did not come back: give it again (or raise `TaskLost`)."""
-        task = slot.task
-        if task is None:
-            raise RuntimeError("a lost slot had no task")
-        slot.task = slot.ref = slot.ping = None
-        slot.ready, slot.ping_at = False, time.monotonic()
-        attempts[task] += 1
-        if attempts[task] > self.retries:
-            raise TaskLost(task, attempts[task], reason)
-        log.warning("task %d: %s; retrying", task, reason)
-        pending.appendleft(task)
-
-    def _check_available(self, deadline: float, now: float) -> None:
-        """`RunFailure` once no actor has been ready for the deadline (2 minutes at least)."""
-        patience = max(deadline, MIN_WAIT_FOR_WORKERS)
+    def _check_available(self, now: float) -> None:
+        """`RunFailure` once no actor has been ready for the map's patience."""
+        patience = self._patience
         if any(s.ready for s in self._slots):
             self._unavailable_since = None
         elif self._unavailable_since is None:

@@ -195,119 +195,194 @@ def _play(
     obs_filter: Callable[[np.ndarray], np.ndarray] | None,
     obs_stats: bool,
 ) -> Episodes:
-    if isinstance(seeds, np.ndarray) and seeds.ndim == 2:
-        n_ind, n_ep = actor.n, seeds.shape[1]
-        obs = lockstep.reset(seeds.ravel().tolist())
-    else:
-        n_ind, n_ep = actor.n, len(seeds)
-        obs = lockstep.reset([s for _ in range(n_ind) for s in seeds])
-    sums = _SlotSums(n_ind * n_ep, obs.shape[1]) if obs_stats else None
-    returns = np.zeros((n_ind, n_ep), dtype=np.float64)
-    lengths = np.zeros((n_ind, n_ep), dtype=np.int64)
-    failed = np.zeros(n_ind, dtype=bool)
-    reasons: dict[int, str] = {}
-    recorder = _Recorder() if record else None
-    # Live lockstep slots, in lockstep order: population slot (row * E + episode) and return.
-    slots = np.arange(n_ind * n_ep)
-    running = np.zeros(n_ind * n_ep, dtype=np.float64)
-    alive = np.ones((n_ind, n_ep), dtype=bool)  # by population row
-    rows = np.arange(n_ind)  # population row of each grid row (the actor's rows)
-    grid = obs.reshape(n_ind, n_ep, -1).copy()  # what each (row, episode) of the actor sees
-    flat = grid.reshape(n_ind * n_ep, -1)  # a view of grid, one line per (row, episode)
-    line = _line_type(flat)
-    flat_lines = flat.view(line)  # the same memory, `(n, 1)` opaque items: one per line
-    lines = np.arange(n_ind * n_ep)  # line of `flat` of each live slot
-    where: np.ndarray | None = None  # `lines`, or None while line i is slot i (nothing ended)
-    dropped = False  # slots ended since the last look for individuals with none left
-    step = 0
+    """The lockstep loop: act, step the envs, check what came back, see it, end what finished."""
+    batch = _Batch(actor, lockstep, seeds, record, obs_filter, obs_stats)
+    while batch.slots.size:
+        batch.leave_spent_individuals()
+        actions = batch.act()
+        if actions is None:
+            break
+        obs, rewards, done = batch.step_envs(actions)
+        failures = batch.check(obs, rewards)
+        batch.see(obs)
+        batch.end_episodes(done, failures, obs)
+    return batch.episodes()
 
-    def seen(observations: np.ndarray) -> np.ndarray:
-        """What the policies see of observations: filtered or as they are, float32."""
-        if obs_filter is None:
-            return observations.astype(np.float32, copy=False)
-        return obs_filter(observations)
 
-    def fail(bad: np.ndarray, what: str) -> None:
-        for slot in slots[bad]:
-            row = int(slot) // n_ep
-            if not failed[row]:
-                failed[row] = True
-                reasons[row] = f"{what} at step {step} of episode {int(slot) % n_ep}"
+class _Batch:
+    """A lockstep batch of episodes as it plays, and the steps of `_play`'s loop.
 
-    def end(finished: np.ndarray) -> None:
-        """Drop the finished slots; their returns and lengths are final."""
-        nonlocal slots, running, lines, where, dropped
-        done_slots = slots[finished]
-        returns.flat[done_slots] = running[finished]
-        lengths.flat[done_slots] = step
-        alive.flat[done_slots] = False
-        if sums is not None:
-            sums.end(done_slots, finished)
-        unfinished = ~finished
-        lockstep.keep(unfinished)
-        slots, running, lines = slots[unfinished], running[unfinished], lines[unfinished]
-        where, dropped = lines, True
+    Live slots are kept in lockstep order (`slots`: population slot `row * E + episode`, `running`:
+    its return so far). The actor's rows are the population rows still playing (`rows`); `grid`
+    holds what each of its (row, episode) sees, `flat` is the same memory one line per
+    (row, episode), and `lines` is the line of each live slot: `where` is `lines`, or None while
+    line i is slot i (nothing ended since the actor last shrank).
+    """
 
-    bad = ~np.isfinite(obs).all(axis=1)
-    if bad.any():
-        fail(bad, "NaN/inf in the observation")
-        end(failed[slots // n_ep])
-    if sums is not None:
-        sums.add(obs[slots])  # the reset's rows are in slot order
-    while slots.size:
-        if dropped:  # some episodes have ended: drop individuals with none left
-            dropped = False
-            keep = alive[rows].any(axis=1)
-            if not keep.all():
-                kept = np.flatnonzero(keep)
-                actor, grid, rows = actor.subset(kept), grid[kept], rows[kept]
-                flat = grid.reshape(len(rows) * n_ep, -1)
-                flat_lines = flat.view(line)
-                lines = np.searchsorted(rows, slots // n_ep) * n_ep + slots % n_ep
-                where = None if slots.size == flat.shape[0] else lines
-        actions, finite = actor.act(seen(grid), step)
+    def __init__(
+        self,
+        actor: Actor,
+        lockstep: Lockstep,
+        seeds: Seeds,
+        record: bool,
+        obs_filter: ObsFilter | None,
+        obs_stats: bool,
+    ) -> None:
+        self.actor, self.lockstep, self.obs_filter = actor, lockstep, obs_filter
+        n_ind = self.n_ind = actor.n
+        if isinstance(seeds, np.ndarray) and seeds.ndim == 2:
+            n_ep = self.n_ep = seeds.shape[1]
+            obs = lockstep.reset(seeds.ravel().tolist())
+        else:
+            n_ep = self.n_ep = len(seeds)
+            obs = lockstep.reset([s for _ in range(n_ind) for s in seeds])
+        self.sums = _SlotSums(n_ind * n_ep, obs.shape[1]) if obs_stats else None
+        self.returns = np.zeros((n_ind, n_ep), dtype=np.float64)
+        self.lengths = np.zeros((n_ind, n_ep), dtype=np.int64)
+        self.failed = np.zeros(n_ind, dtype=bool)
+        self.reasons: dict[int, str] = {}
+        self.recorder = _Recorder() if record else None
+        self.slots = np.arange(n_ind * n_ep)
+        self.running = np.zeros(n_ind * n_ep, dtype=np.float64)
+        self.alive = np.ones((n_ind, n_ep), dtype=bool)  # by population row
+        self.rows = np.arange(n_ind)
+        self.grid = obs.reshape(n_ind, n_ep, -1).copy()
+        self.flat = self.grid.reshape(n_ind * n_ep, -1)
+        self.line = _line_type(self.flat)
+        self.flat_lines = self.flat.view(self.line)  # `(n, 1)` opaque items: one per line
+        self.lines = np.arange(n_ind * n_ep)
+        self.where: np.ndarray | None = None
+        self.dropped = False  # slots ended since the last look for individuals with none left
+        self.step = 0
+        bad = ~np.isfinite(obs).all(axis=1)
+        if bad.any():
+            self.fail(bad, "NaN/inf in the observation")
+            self.end(self.failed[self.slots // n_ep])
+        if self.sums is not None:
+            self.sums.add(obs[self.slots])  # the reset's rows are in slot order
+
+    def leave_spent_individuals(self) -> None:
+        """Take the individuals with no episode left out of the forward pass."""
+        if not self.dropped:
+            return
+        self.dropped = False
+        keep = self.alive[self.rows].any(axis=1)
+        if keep.all():
+            return
+        kept = np.flatnonzero(keep)
+        self.actor, self.grid, self.rows = self.actor.subset(kept), self.grid[kept], self.rows[kept]
+        n_ep, slots = self.n_ep, self.slots
+        self.flat = self.grid.reshape(len(self.rows) * n_ep, -1)
+        self.flat_lines = self.flat.view(self.line)
+        self.lines = np.searchsorted(self.rows, slots // n_ep) * n_ep + slots % n_ep
+        self.where = None if slots.size == self.flat.shape[0] else self.lines
+
+    def act(self) -> np.ndarray | None:
+        """The live slots' actions, failing the individuals whose output is not finite.
+
+        None once no slot is left.
+        """
+        actions, finite = self.actor.act(self.seen(self.grid), self.step)
         if np.count_nonzero(finite) < finite.size:
             bad = ~finite.reshape(-1)
-            if where is not None:
-                bad = bad[where]
+            if self.where is not None:
+                bad = bad[self.where]
             if bad.any():
-                fail(bad, "NaN/inf in the policy output")
-                end(failed[slots // n_ep])
-                if not slots.size:
-                    break
-        actions = actions.reshape(flat.shape[0], *actions.shape[2:])
-        live_actions = actions if where is None else actions[where]
+                self.fail(bad, "NaN/inf in the policy output")
+                self.end(self.failed[self.slots // self.n_ep])
+                if not self.slots.size:
+                    return None
+        actions = actions.reshape(self.flat.shape[0], *actions.shape[2:])
+        return actions if self.where is None else actions[self.where]
+
+    def step_envs(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One step of every live env (recorded, with `record`): observations, rewards, done."""
+        recorder = self.recorder
         if recorder is not None:
-            before = seen(flat.copy() if where is None else flat[where])
-        obs, rewards, done = lockstep.step(live_actions)
+            before = self.seen(self.flat.copy() if self.where is None else self.flat[self.where])
+        obs, rewards, done = self.lockstep.step(actions)
         if recorder is not None:
-            recorder.add(slots, before, live_actions, rewards)
-        step += 1
-        running += rewards
+            recorder.add(self.slots, before, actions, rewards)
+        self.step += 1
+        self.running += rewards
+        return obs, rewards, done
+
+    def check(self, obs: np.ndarray, rewards: np.ndarray) -> bool:
+        """Fail the individuals given a non-finite observation or reward, or whose return overflowed.
+
+        Whether any was failed; an env with bounded dynamics cannot give one.
+        """
+        if self.lockstep.bounded:
+            return False
         failures = False
-        if not lockstep.bounded:
-            if np.count_nonzero(np.isfinite(obs)) < obs.size:
-                fail(~np.isfinite(obs).all(axis=1), "NaN/inf in the observation")
-                failures = True
-            if np.count_nonzero(np.isfinite(rewards)) < rewards.size:
-                fail(~np.isfinite(rewards), "NaN/inf in the reward")
-                failures = True
-            if np.count_nonzero(np.isfinite(running)) < running.size:  # finite rewards, too big
-                fail(~np.isfinite(running), "the return overflowed")
-                failures = True
-        if where is None:
-            flat[...] = obs
+        if np.count_nonzero(np.isfinite(obs)) < obs.size:
+            self.fail(~np.isfinite(obs).all(axis=1), "NaN/inf in the observation")
+            failures = True
+        if np.count_nonzero(np.isfinite(rewards)) < rewards.size:
+            self.fail(~np.isfinite(rewards), "NaN/inf in the reward")
+            failures = True
+        if np.count_nonzero(np.isfinite(self.running)) < self.running.size:  # finite rewards
+            self.fail(~np.isfinite(self.running), "the return overflowed")
+            failures = True
+        return failures
+
+    def see(self, obs: np.ndarray) -> None:
+        """Put the live slots' new observations in the actor's grid."""
+        if self.where is None:
+            self.flat[...] = obs
         else:  # each line moved as one opaque item: a fraction of the cost of a 2-d scatter
-            flat_lines[where] = np.ascontiguousarray(obs, dtype=flat.dtype).view(line)
-        finished = done | failed[slots // n_ep] if failures else done
-        ending = np.count_nonzero(finished)
-        # What the policy sees next (the observations of going episodes) joins the sums.
-        if ending:
-            end(finished)
+            self.flat_lines[self.where] = np.ascontiguousarray(obs, dtype=self.flat.dtype).view(
+                self.line
+            )
+
+    def end_episodes(self, done: np.ndarray, failures: bool, obs: np.ndarray) -> None:
+        """End the live slots that are done, or failed (after `failures`).
+
+        The going slots' observations, what the policy sees next, join the sums.
+        """
+        finished = done | self.failed[self.slots // self.n_ep] if failures else done
+        sums = self.sums
+        if np.count_nonzero(finished):
+            self.end(finished)
             if sums is not None:
                 sums.add(obs[~finished])
         elif sums is not None:
             sums.add(obs)
-    trajectories = recorder.trajectories(n_ind, n_ep) if recorder is not None else []
-    obs_moments = sums.per_individual(n_ind, failed) if sums is not None else None
-    return Episodes(returns, lengths, failed, reasons, trajectories, obs_moments)
+
+    def episodes(self) -> Episodes:
+        """The outcome, once every slot has ended."""
+        n_ind, n_ep, sums = self.n_ind, self.n_ep, self.sums
+        trajectories = self.recorder.trajectories(n_ind, n_ep) if self.recorder is not None else []
+        obs_moments = sums.per_individual(n_ind, self.failed) if sums is not None else None
+        return Episodes(
+            self.returns, self.lengths, self.failed, self.reasons, trajectories, obs_moments
+        )
+
+    def seen(self, observations: np.ndarray) -> np.ndarray:
+        """What the policies see of observations: filtered or as they are, float32."""
+        if self.obs_filter is None:
+            return observations.astype(np.float32, copy=False)
+        return self.obs_filter(observations)
+
+    def fail(self, bad: np.ndarray, what: str) -> None:
+        """Fail the individuals of the live slots `bad` (a mask), each with its first reason."""
+        n_ep = self.n_ep
+        for slot in self.slots[bad]:
+            row = int(slot) // n_ep
+            if not self.failed[row]:
+                self.failed[row] = True
+                self.reasons[row] = f"{what} at step {self.step} of episode {int(slot) % n_ep}"
+
+    def end(self, finished: np.ndarray) -> None:
+        """Drop the finished live slots (a mask); their returns and lengths are final."""
+        done_slots = self.slots[finished]
+        self.returns.flat[done_slots] = self.running[finished]
+        self.lengths.flat[done_slots] = self.step
+        self.alive.flat[done_slots] = False
+        if self.sums is not None:
+            self.sums.end(done_slots, finished)
+        unfinished = ~finished
+        self.lockstep.keep(unfinished)
+        self.slots, self.running = self.slots[unfinished], self.running[unfinished]
+        self.lines = self.lines[unfinished]
+        self.where, self.dropped = self.lines, True

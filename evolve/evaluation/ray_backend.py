@@ -435,26 +435,24 @@ class RayPool:
         for slot in self._slots:
             if slot.ping is not None and slot.ping in ready:
                 self._pinged(slot)
-        outcomes: dict[int, Done[Any] | Lost] = {}
-        for i in busy:
-            slot = self._slots[i]
-            if slot.ref not in ready:
-                continue
-            try:
-                ok, value, records = _unmasked(ray.get, slot.ref)
-            except ray.exceptions.RayTaskError as exc:  # raised around the task itself
-                cause = getattr(exc, "cause", None)
-                raise cause if isinstance(cause, Exception) else exc from None
-            except ray.exceptions.RayError as exc:
-                outcomes[i] = Lost(_describe(exc))
-                continue
-            for record in records:
-                logging.getLogger(record.name).handle(record)
-            if not ok:
-                raise value
-            slot.ref = None
-            outcomes[i] = Done(value)
-        return outcomes
+        return {i: self._outcome(self._slots[i]) for i in busy if self._slots[i].ref in ready}
+
+    def _outcome(self, slot: _Slot) -> Done[Any] | Lost:
+        """The slot's arrived result; its log records are handled here, its error re-raised."""
+        ray = self._ray
+        try:
+            ok, value, records = _unmasked(ray.get, slot.ref)
+        except ray.exceptions.RayTaskError as exc:  # raised around the task itself
+            cause = getattr(exc, "cause", None)
+            raise cause if isinstance(cause, Exception) else exc from None
+        except ray.exceptions.RayError as exc:
+            return Lost(_describe(exc))
+        for record in records:
+            logging.getLogger(record.name).handle(record)
+        if not ok:
+            raise value
+        slot.ref = None
+        return Done(value)
 
     def stop(self, slot: int) -> str:
         """Kill the actor; Ray restarts it."""

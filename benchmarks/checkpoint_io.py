@@ -43,7 +43,7 @@ def main() -> None:
     vectors = ParameterVectors(linear_layout(args.params))
     algo = GeneticAlgorithm(settings, vectors, rng)
     champion = {"params": algo.population[0].copy()}
-    progress = checkpoint.Progress(
+    progress = checkpoint.SessionState(
         generation=1, champion=champion, champion_fitness=1.0, champion_generation=0
     )
     saves, loads = [], []

@@ -73,6 +73,7 @@ _EXPORTS = {
     "register": "evolve.core.registry",
     "setting": "evolve.config.fields",
     "check_algorithm": "evolve.checker",
+    "Stop": "evolve.core.stop",
     "UsageError": "evolve.errors",
     "ArgumentError": "evolve.errors",
     "RunFailure": "evolve.errors",
@@ -91,6 +92,7 @@ if TYPE_CHECKING:
     from evolve.core.results import Policy, Run, load_run
     from evolve.core.session import Outcome, Reporter
     from evolve.core.tensorboard import TensorBoard
+    from evolve.core.stop import Stop
     from evolve.errors import ArgumentError, RunFailure, UsageError
     from evolve.runtime.policyfile import LoadedPolicy, PolicyFileError, load_policy
 
@@ -122,6 +124,7 @@ __all__ = [
     "Row",
     "Run",
     "RunFailure",
+    "Stop",
     "TensorBoard",
     "UsageError",
     "__version__",

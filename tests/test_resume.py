@@ -250,7 +250,7 @@ def test_progress_round_trip_through_a_checkpoint(tmp_path):
     a.tell(np.arange(6, dtype=np.float64))
     stats = ObsStats.empty(2)
     stats.add(Moments(np.array([3]), np.array([[1.0, 2.0]]), np.array([[2.0, 2.0]])))
-    progress = checkpoint.Progress(
+    progress = checkpoint.SessionState(
         generation=1,
         env_steps=10,
         evaluations=5,

@@ -132,6 +132,7 @@ MALFORMED = {
     "deeply nested JSON": nested,
     "generation 1e400": lambda p: rewrite_header(p, lambda h: h.update(generation=float("inf"))),
     "finished an object": lambda p: rewrite_header(p, lambda h: h.update(finished={"a": 1})),
+    "finished an unknown word": lambda p: rewrite_header(p, lambda h: h.update(finished="done")),
     "env_steps negative": lambda p: rewrite_header(p, lambda h: h.update(env_steps=-5)),
     "champion_evaluated a string": lambda p: rewrite_header(
         p, lambda h: h.update(champion_evaluated="yes")

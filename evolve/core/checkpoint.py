@@ -40,6 +40,7 @@ from evolve.config.sections import show
 from evolve.core import champion, machine, pinned, store
 from evolve.core.algorithm import Algorithm
 from evolve.core.rundir import CHECKPOINTS
+from evolve.core.stop import Stop
 from evolve.errors import UsageError
 from evolve.policies.base import Representation
 from evolve.policies.normalization import ObsStats
@@ -78,7 +79,10 @@ _FIELDS: dict[str, tuple[str, Callable[[Any], bool]]] = {
         "a finite number, NaN (a failed evaluation) or null",
         lambda v: v is None or (_number(v) and not math.isinf(v)),
     ),
-    "finished": ("a string", lambda v: type(v) is str),
+    "finished": (
+        '"" or why the run stopped ("solved", ...)',
+        lambda v: type(v) is str and (v == "" or Stop.spelled(v) is not None),
+    ),
     "algorithm": ("a string", lambda v: type(v) is str),
     "algorithm_state": ("an object", lambda v: type(v) is dict),
     "config": ("an object", lambda v: type(v) is dict),
@@ -89,8 +93,12 @@ _SINCE = {"eval_seconds", "config", "made_on"}  # fields older checkpoints lack
 
 
 @dataclass
-class Progress:
-    """The session's counters and champion at the start of generation `generation`."""
+class SessionState:
+    """What a session carries from one generation to the next, besides the algorithm's state.
+
+    Its counters, champion and observation statistics at the start of generation `generation`:
+    what a checkpoint holds of the session.
+    """
 
     generation: int = 0
     env_steps: int = 0
@@ -102,7 +110,7 @@ class Progress:
     champion_generation: int = -1
     champion_evaluated: bool = False
     champion_eval_return: float | None = None  # its latest held-out return
-    finished: str = ""  # why the run stopped ("solved", ...); empty while it can go on
+    finished: Stop | None = None  # why the run cannot go on; None while it can
     obs_stats: ObsStats | None = None  # with `policy.normalize_obs`: what training rollouts saw
     made_on: dict[str, str] | None = None  # the machine of the checkpoint it was restored from
 
@@ -161,7 +169,7 @@ def path_for(run_dir: Path, generation: int) -> Path:
 
 def save(
     run_dir: Path,
-    progress: Progress,
+    progress: SessionState,
     algorithm: Algorithm,
     keep: int,
     config: dict[str, Any],
@@ -193,7 +201,7 @@ def save(
         "champion_generation": progress.champion_generation,
         "champion_evaluated": progress.champion_evaluated,
         "champion_eval_return": progress.champion_eval_return,
-        "finished": progress.finished,
+        "finished": "" if progress.finished is None else progress.finished.value,
         "algorithm": algorithm.name,
         "algorithm_state": algo_meta,
         "config": config,
@@ -343,7 +351,7 @@ def _read(
     config: dict[str, Any],
     fresh: dict[str, np.ndarray],
     filter_dim: int | None,
-) -> Progress:
+) -> SessionState:
     """Restore `algorithm` from a checkpoint and return its progress.
 
     `fresh` is the algorithm's state before any restore, the layout the arrays must fit;
@@ -366,7 +374,7 @@ def _read(
         obs_stats = _obs_stats(_prefixed(arrays, "obs_stats."), filter_dim)
     with _part(path, "champion"):
         best = _champion(_prefixed(arrays, "champion."), meta, algorithm.representation, filter_dim)
-    return Progress(
+    return SessionState(
         generation=meta["generation"],
         env_steps=meta["env_steps"],
         evaluations=meta["evaluations"],
@@ -377,7 +385,7 @@ def _read(
         champion_generation=meta["champion_generation"],
         champion_evaluated=meta["champion_evaluated"],
         champion_eval_return=meta["champion_eval_return"],
-        finished=meta["finished"],
+        finished=Stop.spelled(meta["finished"]),
         obs_stats=obs_stats,
         made_on=meta.get("made_on"),
     )
@@ -405,7 +413,7 @@ def restore_latest(
     config: dict[str, Any],
     filter_dim: int | None = None,
     verdicts: Verdicts | None = None,
-) -> Progress | None:
+) -> SessionState | None:
     """Restore `algorithm` from the newest intact checkpoint and return its progress.
 
     Broken checkpoints are named in a warning and skipped, and noted in `verdicts` (the session's:

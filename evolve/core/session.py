@@ -29,23 +29,16 @@ from evolve.config import Config
 from evolve.core import checkpoint, history, machine, pinned, rundir, seeding, selected, store
 from evolve.core.algorithm import Algorithm, Recorded
 from evolve.core.champion import playable
-from evolve.core.checkpoint import Progress
+from evolve.core.checkpoint import SessionState
 from evolve.core.history import CsvAppender, HistoryWriter, Row, statistics
 from evolve.core.shaping import ranking
 from evolve.core.signals import GenerationAbandoned, GracefulStop
+from evolve.core.stop import Stop
 from evolve.errors import RunFailure, UsageError
 from evolve.evaluation import Evaluation, Evaluator, PlayOptions
 from evolve.policies.normalization import ObsFilter, ObsStats
 
 log = logging.getLogger("evolve.session")
-
-SOLVED, GENERATION_LIMIT, STEP_BUDGET, INTERRUPTED, STOPPED = (
-    "solved",
-    "generation limit",
-    "env-step budget",
-    "interrupted",
-    "stopped by a reporter",
-)
 
 
 @dataclass
@@ -60,8 +53,7 @@ class Outcome:
         champion_fitness: the champion's training fitness.
         eval_return: the held-out return of the last generation (None: not measured); of the
             champion, for a resumed run that had no generation left to run.
-        reason: why it stopped: `SOLVED`, `GENERATION_LIMIT`, `STEP_BUDGET`, `INTERRUPTED` (a
-            signal) or `STOPPED` (a reporter).
+        reason: why it stopped (`Stop`).
     """
 
     generations: int
@@ -70,12 +62,12 @@ class Outcome:
     eval_seconds: float
     champion_fitness: float
     eval_return: float | None
-    reason: str
+    reason: Stop
 
     @property
     def solved(self) -> bool:
         """Whether the held-out return reached the target."""
-        return self.reason == SOLVED
+        return self.reason is Stop.SOLVED
 
 
 @dataclass
@@ -86,12 +78,12 @@ class Snapshot:
     since the generation goes on to change both.
     """
 
-    progress: Progress
+    progress: SessionState
     arrays: dict[str, np.ndarray]
     meta: dict[str, Any]
 
     @classmethod
-    def take(cls, progress: Progress, algorithm: "Algorithm[Any]") -> "Snapshot":
+    def take(cls, progress: SessionState, algorithm: "Algorithm[Any]") -> "Snapshot":
         """The snapshot of now."""
         arrays, meta = algorithm.state()
         return cls(
@@ -185,7 +177,7 @@ class Session:
         self.recorded = Recorded()  # the algorithm's extra records of the last generation
         self.stop = stop
         self.algorithm = selected.new_algorithm(config, self.representation)
-        self.progress = Progress(
+        self.progress = SessionState(
             obs_stats=ObsStats.empty(self.obs_dim) if config.policy.normalize_obs else None
         )
         self.pinned = pinned.record(config)  # what the results depend on, in every checkpoint
@@ -215,8 +207,8 @@ class Session:
                 f"--generations {limit}: run {self.run_dir.name} has already done {done} "
                 "generations (resume continues to a later one)"
             )
-        if self.progress.finished == GENERATION_LIMIT:
-            self.progress.finished = ""  # the limit may have been raised: the loop re-checks it
+        if self.progress.finished is Stop.GENERATION_LIMIT:
+            self.progress.finished = None  # the limit may have been raised: the loop re-checks it
         generation = self.progress.generation
         history.truncate(self.run_dir / rundir.HISTORY_FILE, generation, expect_rows=generation)
         for name in self.algorithm.records.files:
@@ -371,11 +363,11 @@ class Session:
         p.generation = generation + 1
         p.seconds = round(seconds_before + time.perf_counter() - started, 3)
         if eval_return is not None and eval_return >= self.target:
-            p.finished = SOLVED
+            p.finished = Stop.SOLVED
         elif generation + 1 >= run.generations:
-            p.finished = GENERATION_LIMIT
+            p.finished = Stop.GENERATION_LIMIT
         elif 0 < run.max_env_steps <= p.env_steps:
-            p.finished = STEP_BUDGET
+            p.finished = Stop.STEP_BUDGET
         summarised = training.returns.ravel() if algo.needs.current_policy else training.fitness
         for reporter in self.reporters:
             reporter.post_evaluate(generation, summarised)
@@ -401,13 +393,13 @@ class Session:
         writers: list[CsvAppender] = [history_out, *records.values()]
         started, seconds_before = time.perf_counter(), p.seconds
         eval_return = p.champion_eval_return  # a resumed run that is already over keeps its own
-        reason = ""
+        reason: Stop | None = None
         try:
             if p.generation == 0 and not checkpoint.saved(self.run_dir):
                 self._checkpoint(writers)
             for reporter in self.reporters:
                 reporter.start_run(self)
-            while not reason and not p.finished and p.generation < run.generations:
+            while reason is None and p.finished is None and p.generation < run.generations:
                 for reporter in self.reporters:
                     reporter.start_generation(p.generation)
                 before = Snapshot.take(p, self.algorithm)  # the checkpoint of this generation
@@ -416,7 +408,7 @@ class Session:
                 except GenerationAbandoned:
                     p = self.progress = before.progress
                     self.algorithm.restore(before.arrays, before.meta)
-                    reason = INTERRUPTED
+                    reason = Stop.INTERRUPTED
                     self._checkpoint(writers)
                     log.info("%s during generation %d: it is dropped", reason, p.generation)
                     break
@@ -425,17 +417,17 @@ class Session:
                 eval_return = row.eval_return
                 verdicts = [reporter.end_generation(row) for reporter in self.reporters]
                 if self.stop is not None and self.stop.requested and not p.finished:
-                    reason = INTERRUPTED
+                    reason = Stop.INTERRUPTED
                 elif any(verdict is False for verdict in verdicts) and not p.finished:
-                    reason = STOPPED
+                    reason = Stop.STOPPED
                 if p.finished or reason or p.generation % run.checkpoint_every == 0:
                     self._checkpoint(writers)
-                if p.finished == SOLVED:
+                if p.finished is Stop.SOLVED:
                     for reporter in self.reporters:
                         reporter.found_solution(row)
                 if reason:
                     log.info("%s after generation %d", reason, row.generation)
-            reason = reason or p.finished or GENERATION_LIMIT
+            reason = reason or p.finished or Stop.GENERATION_LIMIT
             log.info("stopped at generation %d: %s", p.generation, reason)
             outcome = Outcome(
                 p.generation,

@@ -91,8 +91,8 @@ if TYPE_CHECKING:
     from evolve.core.reporters import ProgressLine
     from evolve.core.results import Policy, Run, load_run
     from evolve.core.session import Outcome, Reporter
-    from evolve.core.tensorboard import TensorBoard
     from evolve.core.stop import Stop
+    from evolve.core.tensorboard import TensorBoard
     from evolve.errors import ArgumentError, RunFailure, UsageError
     from evolve.runtime.policyfile import LoadedPolicy, PolicyFileError, load_policy
 

@@ -184,33 +184,11 @@ def play(
 
     """
     with np.errstate(over="ignore", invalid="ignore"):  # non-finite values are detected
-        return _play(actor, lockstep, seeds, record, obs_filter, obs_stats)
-
-
-def _play(
-    actor: Actor,
-    lockstep: Lockstep,
-    seeds: Seeds,
-    record: bool,
-    obs_filter: Callable[[np.ndarray], np.ndarray] | None,
-    obs_stats: bool,
-) -> Episodes:
-    """The lockstep loop: act, step the envs, check what came back, see it, end what finished."""
-    batch = _Batch(actor, lockstep, seeds, record, obs_filter, obs_stats)
-    while batch.slots.size:
-        batch.leave_spent_individuals()
-        actions = batch.act()
-        if actions is None:
-            break
-        obs, rewards, done = batch.step_envs(actions)
-        failures = batch.check(obs, rewards)
-        batch.see(obs)
-        batch.end_episodes(done, failures, obs)
-    return batch.episodes()
+        return _Batch(actor, lockstep, seeds, record, obs_filter, obs_stats).played()
 
 
 class _Batch:
-    """A lockstep batch of episodes as it plays, and the steps of `_play`'s loop.
+    """A lockstep batch of episodes as it plays: the loop (`played`) and its steps.
 
     Live slots are kept in lockstep order (`slots`: population slot `row * E + episode`, `running`:
     its return so far). The actor's rows are the population rows still playing (`rows`); `grid`
@@ -225,7 +203,7 @@ class _Batch:
         lockstep: Lockstep,
         seeds: Seeds,
         record: bool,
-        obs_filter: ObsFilter | None,
+        obs_filter: Callable[[np.ndarray], np.ndarray] | None,
         obs_stats: bool,
     ) -> None:
         self.actor, self.lockstep, self.obs_filter = actor, lockstep, obs_filter
@@ -260,6 +238,19 @@ class _Batch:
             self.end(self.failed[self.slots // n_ep])
         if self.sums is not None:
             self.sums.add(obs[self.slots])  # the reset's rows are in slot order
+
+    def played(self) -> Episodes:
+        """The lockstep loop: act, step the envs, check what came back, see it, end what finished."""
+        while self.slots.size:
+            self.leave_spent_individuals()
+            actions = self.act()
+            if actions is None:
+                break
+            obs, rewards, done = self.step_envs(actions)
+            failures = self.check(obs, rewards)
+            self.see(obs)
+            self.end_episodes(done, failures, obs)
+        return self.episodes()
 
     def leave_spent_individuals(self) -> None:
         """Take the individuals with no episode left out of the forward pass."""

@@ -23,4 +23,7 @@ class Stop(StrEnum):
         >>> Stop.spelled("solved"), Stop.spelled("")
         (<Stop.SOLVED: 'solved'>, None)
         """
-        return cls._value2member_map_.get(text)  # type: ignore[return-value]
+        try:
+            return cls(text)
+        except ValueError:
+            return None

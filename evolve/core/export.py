@@ -12,12 +12,12 @@ from typing import Any
 
 import numpy as np
 
-from evolve import __version__
 from evolve.core import store
 from evolve.core.results import saved_champion, saved_config
 from evolve.envs import checks
 from evolve.errors import ArgumentError, UsageError
 from evolve.runtime import policyfile
+from evolve.version import __version__
 
 SUFFIXES = (".npz", ".onnx")
 

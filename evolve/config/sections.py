@@ -96,6 +96,11 @@ class EvaluationSection:
     reward_shift: float = setting(
         0.0, doc="subtracted from each reward the algorithm learns from (history: the env's own)"
     )
+    reward_floor: float | None = setting(
+        None,
+        doc="each reward the algorithm learns from is raised to at least this (none: unchanged;"
+        " history and held-out: the env's own)",
+    )
     backend: str = setting(
         "process", choices=("serial", "process", "ray"), doc="where episodes run"
     )

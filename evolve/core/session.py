@@ -116,6 +116,7 @@ def generation_inputs(
         record=algorithm.needs.trajectories,
         obs_filter=obs_filter,
         obs_stats=obs_filter is not None,
+        reward_floor=config.evaluation.reward_floor,
     )
     return batch, asked, seeds, options
 
@@ -333,8 +334,10 @@ class Session:
         batch, asked, result = self._evaluate(generation, obs_filter)
         training = result if asked == len(batch) else result.rows(0, asked)
         shift = self.config.evaluation.reward_shift
-        learned = training.fitness - shift * training.lengths.mean(axis=1) if shift else None
-        algo.tell(training.fitness if learned is None else learned, training)
+        learned = training.fitness if training.learned is None else training.learned
+        if shift:
+            learned = learned - shift * training.lengths.mean(axis=1)
+        algo.tell(learned, training)
         if p.obs_stats is not None and training.obs_moments is not None:
             p.obs_stats.add(training.obs_moments)
         steps_before, p.env_steps = p.env_steps, p.env_steps + result.env_steps

@@ -45,12 +45,14 @@ class PlayOptions:
         record: keep the episodes' observations, actions and rewards (policy gradients).
         obs_filter: what the policies see of each observation (None: the observation itself).
         obs_stats: add up the raw observations each individual saw (for normalisation).
+        reward_floor: training only: each reward the algorithm learns from is at least this.
     """
 
     sample_key: int | None = None
     record: bool = False
     obs_filter: ObsFilter | None = None
     obs_stats: bool = False
+    reward_floor: float | None = None
 
 
 @dataclass
@@ -66,6 +68,8 @@ class Evaluation:
         trajectories: the recorded episodes, when asked for (candidate-major).
         sample_key: the key of the noise that sampled the actions (None: greedy).
         obs_moments: the moments of the observations each candidate saw, when asked for.
+        learned: `(P,)` with a reward floor, the mean return of the floored rewards, what the
+            algorithm learns from (NaN for failed candidates); None without one.
     """
 
     fitness: np.ndarray
@@ -76,6 +80,7 @@ class Evaluation:
     trajectories: list[Trajectory] = field(default_factory=list)
     sample_key: int | None = None
     obs_moments: Moments | None = None
+    learned: np.ndarray | None = None
 
     @property
     def env_steps(self) -> int:
@@ -98,6 +103,7 @@ class Evaluation:
             ],
             self.sample_key,
             None if moments is None else moments[rows],
+            None if self.learned is None else self.learned[rows],
         )
 
 
@@ -116,7 +122,13 @@ class Worker:
         ids = np.arange(first, first + len(batch))
         actor = self.setup.representation.actor(batch, ids=ids, sample_key=options.sample_key)
         episodes = play(
-            actor, self.lockstep, seeds, options.record, options.obs_filter, options.obs_stats
+            actor,
+            self.lockstep,
+            seeds,
+            options.record,
+            options.obs_filter,
+            options.obs_stats,
+            options.reward_floor,
         )
         log.debug(
             "pid %d: individuals %d-%d, %d steps in %.3f s",
@@ -168,7 +180,14 @@ def _combine(parts: list[Episodes], sample_key: int | None) -> Evaluation:
         moments = Moments(
             *(np.concatenate([getattr(m, k) for m in found]) for k in ("count", "mean", "m2"))
         )
-    return Evaluation(fitness, returns, lengths, failed, reasons, trajectories, sample_key, moments)
+    learned = None
+    if parts and all(p.learned_returns is not None for p in parts):
+        with np.errstate(over="ignore", invalid="ignore"):
+            floored = np.concatenate([p.learned_returns for p in parts]).mean(axis=1)
+        learned = np.where(failed, np.nan, floored)
+    return Evaluation(
+        fitness, returns, lengths, failed, reasons, trajectories, sample_key, moments, learned
+    )
 
 
 class Pool(Protocol):

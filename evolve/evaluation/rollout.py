@@ -114,6 +114,8 @@ class Episodes:
         trajectories: with `record=True`, every episode, individual-major.
         obs_moments: with `obs_stats=True`, the moments of the observations each individual
             saw (`normalization.Moments`: `(P,)` counts, `(P, d)` means and M2s).
+        learned_returns: with a `reward_floor`, `(P, E)` the returns of the rewards raised to
+            it, what the algorithm learns from (None: the returns themselves).
     """
 
     returns: np.ndarray
@@ -122,6 +124,7 @@ class Episodes:
     reasons: dict[int, str] = field(default_factory=dict)
     trajectories: list[Trajectory] = field(default_factory=list)
     obs_moments: Moments | None = None
+    learned_returns: np.ndarray | None = None
 
 
 def _line_type(a: np.ndarray) -> np.dtype:
@@ -169,6 +172,7 @@ def play(
     record: bool = False,
     obs_filter: Callable[[np.ndarray], np.ndarray] | None = None,
     obs_stats: bool = False,
+    reward_floor: float | None = None,
 ) -> Episodes:
     """Play `len(seeds)` episodes for each of the actor's individuals, all in lockstep.
 
@@ -181,20 +185,24 @@ def play(
         obs_filter: what the policies see of each observation, e.g. an `ObsFilter` (None: the
             observation itself, as float32).
         obs_stats: sum up the raw observations each individual's policy saw (`Moments`).
+        reward_floor: a training-only transform: each reward the algorithm learns from is at
+            least this (`Episodes.learned_returns`, and the recorded rewards); `returns` stay
+            the env's own.
 
     """
     with np.errstate(over="ignore", invalid="ignore"):  # non-finite values are detected
-        return _Batch(actor, lockstep, seeds, record, obs_filter, obs_stats).played()
+        return _Batch(actor, lockstep, seeds, record, obs_filter, obs_stats, reward_floor).played()
 
 
 class _Batch:
     """A lockstep batch of episodes as it plays: the loop (`played`) and its steps.
 
     Live slots are kept in lockstep order (`slots`: population slot `row * E + episode`, `running`:
-    its return so far). The actor's rows are the population rows still playing (`rows`); `grid`
-    holds what each of its (row, episode) sees, `flat` is the same memory one line per
-    (row, episode), and `lines` is the line of each live slot: `where` is `lines`, or None while
-    line i is slot i (nothing ended since the actor last shrank).
+    its return so far, `floored`: that of its rewards raised to the reward floor, if there is
+    one). The actor's rows are the population rows still playing (`rows`); `grid` holds what each
+    of its (row, episode) sees, `flat` is the same memory one line per (row, episode), and
+    `lines` is the line of each live slot: `where` is `lines`, or None while line i is slot i
+    (nothing ended since the actor last shrank).
     """
 
     def __init__(
@@ -205,8 +213,10 @@ class _Batch:
         record: bool,
         obs_filter: Callable[[np.ndarray], np.ndarray] | None,
         obs_stats: bool,
+        reward_floor: float | None,
     ) -> None:
         self.actor, self.lockstep, self.obs_filter = actor, lockstep, obs_filter
+        self.reward_floor = reward_floor
         n_ind = self.n_ind = actor.n
         if isinstance(seeds, np.ndarray) and seeds.ndim == 2:
             n_ep = self.n_ep = seeds.shape[1]
@@ -222,6 +232,8 @@ class _Batch:
         self.recorder = _Recorder() if record else None
         self.slots = np.arange(n_ind * n_ep)
         self.running = np.zeros(n_ind * n_ep, dtype=np.float64)
+        self.floored = None if reward_floor is None else np.zeros(n_ind * n_ep, dtype=np.float64)
+        self.learned_returns = None if reward_floor is None else np.zeros_like(self.returns)
         self.alive = np.ones((n_ind, n_ep), dtype=bool)  # by population row
         self.rows = np.arange(n_ind)
         self.grid = obs.reshape(n_ind, n_ep, -1).copy()
@@ -292,10 +304,14 @@ class _Batch:
         if recorder is not None:
             before = self.seen(self.flat.copy() if self.where is None else self.flat[self.where])
         obs, rewards, done = self.lockstep.step(actions)
-        if recorder is not None:
-            recorder.add(self.slots, before, actions, rewards)
-        self.step += 1
         self.running += rewards
+        learned = rewards
+        if self.floored is not None and self.reward_floor is not None:
+            learned = np.maximum(rewards, self.reward_floor)
+            self.floored += learned
+        if recorder is not None:
+            recorder.add(self.slots, before, actions, learned)
+        self.step += 1
         return obs, rewards, done
 
     def check(self, obs: np.ndarray, rewards: np.ndarray) -> bool:
@@ -346,7 +362,13 @@ class _Batch:
         trajectories = self.recorder.trajectories(n_ind, n_ep) if self.recorder is not None else []
         obs_moments = sums.per_individual(n_ind, self.failed) if sums is not None else None
         return Episodes(
-            self.returns, self.lengths, self.failed, self.reasons, trajectories, obs_moments
+            self.returns,
+            self.lengths,
+            self.failed,
+            self.reasons,
+            trajectories,
+            obs_moments,
+            self.learned_returns,
         )
 
     def seen(self, observations: np.ndarray) -> np.ndarray:
@@ -368,6 +390,9 @@ class _Batch:
         """Drop the finished live slots (a mask); their returns and lengths are final."""
         done_slots = self.slots[finished]
         self.returns.flat[done_slots] = self.running[finished]
+        if self.floored is not None and self.learned_returns is not None:
+            self.learned_returns.flat[done_slots] = self.floored[finished]
+            self.floored = self.floored[~finished]
         self.lengths.flat[done_slots] = self.step
         self.alive.flat[done_slots] = False
         if self.sums is not None:

@@ -18,7 +18,8 @@ def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, "En
     """Fill in env-dependent defaults; checks the env exists and has supported spaces.
 
     Then the selected algorithm resolves what depends on the env in its own section
-    (`Algorithm.resolve_config`). Returns the resolved config and the env's description.
+    (`Algorithm.resolve_config`), and what depends on the other sections (`resolve_with`).
+    Returns the resolved config and the env's description.
     """
     from evolve import envs
     from evolve.envs.lockstep import dynamics_used
@@ -42,7 +43,10 @@ def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, "En
         config = config.replace("evaluation", chunks_per_worker=1 if vectorized else 4)
     selected_only_problems(config, origins)
     name = config.run.algorithm
-    settings = algorithms()[name].resolve_config(config.algorithm, info, origins)
+    plugin = algorithms()[name]
+    settings = plugin.resolve_with(
+        plugin.resolve_config(config.algorithm, info, origins), config, origins
+    )
     if settings != config.algorithm:  # validated as any value of the section is
         config = config.replace(
             name, **{f.name: getattr(settings, f.name) for f in fields(settings)}

@@ -23,7 +23,7 @@ import numpy as np
 from evolve.policies.vectors import ParameterVectors
 
 if TYPE_CHECKING:
-    from evolve.config import Sources
+    from evolve.config import Config, Sources
     from evolve.config.sections import PolicySection
     from evolve.envs import EnvInfo
     from evolve.evaluation import Evaluation
@@ -141,6 +141,15 @@ class Algorithm(ABC, Generic[S]):
 
         `sources` says where each value came from, for an error naming it; the config validates
         the values returned as it does any other.
+        """
+        return settings
+
+    @classmethod
+    def resolve_with(cls, settings: S, config: "Config", sources: "Sources | None") -> S:
+        """Its settings resolved against the rest of the resolved config (default: unchanged).
+
+        For what depends on other sections (the run's budget, the steps a generation plays);
+        `UsageError` naming the key (its origin from `sources`) for a value they rule out.
         """
         return settings
 

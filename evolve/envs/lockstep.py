@@ -31,10 +31,12 @@ class Lockstep(Protocol):
     """A batch of episodes advanced together.
 
     `bounded` is True when observations and rewards are finite by construction, so a rollout
-    need not check them at every step.
+    need not check them at every step. `terminated` marks, after each `step`, the live slots the
+    env itself ended (a terminal state); the other done slots were truncated by the time limit.
     """
 
     bounded: bool
+    terminated: np.ndarray
 
     def reset(self, seeds: Sequence[int]) -> np.ndarray:
         """Start one episode per seed; returns observations `(n, obs_dim)`.
@@ -107,6 +109,7 @@ class SubEnvLoop:
         self._limit: int | None = None  # the live episodes' time limit, where the loop applies it
         self._elapsed = 0  # steps since the reset
         self._space: gym.spaces.Space[Any]  # the envs' observation space, set by `reset`
+        self.terminated = np.zeros(0, dtype=bool)
 
     def reset(self, seeds: Sequence[int]) -> np.ndarray:
         """Reset the first len(seeds) envs of the pool (growing it as needed)."""
@@ -139,16 +142,18 @@ class SubEnvLoop:
         """Step each live env with its action."""
         # Python ints for Discrete actions (one `tolist`), the rows of the array for Box actions.
         chosen = actions.tolist() if self._discrete else list(actions)
-        obs, rewards, done = [], [], []
+        obs, rewards, done, ended = [], [], [], []
         try:
             for step, action in zip(self._steps, chosen, strict=True):
                 o, r, terminated, truncated, _ = step(action)
                 obs.append(o)
                 rewards.append(r)
                 done.append(terminated or truncated)
+                ended.append(terminated)
         except Exception as exc:
             raise EnvFault.raised(self._env_id, exc) from exc
         finished = np.array(done, dtype=bool)
+        self.terminated = np.array(ended, dtype=bool)
         self._elapsed += 1
         if self._limit is not None and self._elapsed >= self._limit:
             finished[:] = True  # `TimeLimit`'s truncation

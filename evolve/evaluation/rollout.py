@@ -26,13 +26,21 @@ Seeds = Sequence[int] | np.ndarray
 
 @dataclass
 class Trajectory:
-    """One recorded episode: what the policy saw, did and got at each step."""
+    """One recorded episode: what the policy saw, did and got at each step, and how it ended.
+
+    `terminated` is True where the env ended the episode (a terminal state), False where the
+    time limit truncated it (or a failure stopped it); `final_obs` is what the policy would have
+    seen next, `(obs_dim,)` float32 (a value method bootstraps from it after a truncation), None
+    for an episode stopped before its first step.
+    """
 
     individual: int  # row in the rollout
     episode: int  # index among the rollout's seeds (addresses the sampling noise, with the step)
     obs: np.ndarray  # (T, obs_dim) float32, what the policy saw before each action
     actions: np.ndarray  # (T,) or (T, k): the env actions
     rewards: np.ndarray  # (T,) float64
+    terminated: bool = False
+    final_obs: np.ndarray | None = None
 
 
 class _SlotSums:
@@ -137,6 +145,7 @@ class _Recorder:
         self.obs: list[np.ndarray] = []
         self.actions: list[np.ndarray] = []
         self.rewards: list[np.ndarray] = []
+        self.ends: dict[int, tuple[bool, np.ndarray]] = {}  # slot -> (terminated, final obs)
 
     def add(
         self, slots: np.ndarray, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray
@@ -145,6 +154,11 @@ class _Recorder:
         self.obs.append(obs)
         self.actions.append(actions)
         self.rewards.append(rewards)
+
+    def end(self, slots: np.ndarray, terminated: np.ndarray, final_obs: np.ndarray) -> None:
+        """How the episodes of the finished slots ended, and what their policy saw last."""
+        for slot, ended, obs in zip(slots.tolist(), terminated.tolist(), final_obs, strict=True):
+            self.ends[slot] = (ended, obs)
 
     def trajectories(self, n_ind: int, n_ep: int) -> list[Trajectory]:
         if not self.slots:
@@ -156,8 +170,16 @@ class _Recorder:
             np.split(np.concatenate(x)[order], splits)
             for x in (self.obs, self.actions, self.rewards)
         )
+        ends = self.ends
         return [
-            Trajectory(slot // n_ep, slot % n_ep, obs[slot], actions[slot], rewards[slot])
+            Trajectory(
+                slot // n_ep,
+                slot % n_ep,
+                obs[slot],
+                actions[slot],
+                rewards[slot],
+                *ends.get(slot, (False, None)),
+            )
             for slot in range(n_ind * n_ep)
         ]
 
@@ -177,7 +199,8 @@ def play(
         lockstep: the envs, stepped together.
         seeds: one reset seed per episode, the same for every individual; or a `(P, E)` array,
             each individual's own.
-        record: keep every step's observation, action and reward (for policy gradients).
+        record: keep every step's observation, action and reward, and how each episode ended
+            (for policy gradients).
         obs_filter: what the policies see of each observation, e.g. an `ObsFilter` (None: the
             observation itself, as float32).
         obs_stats: sum up the raw observations each individual's policy saw (`Moments`).
@@ -334,6 +357,9 @@ class _Batch:
         finished = done | self.failed[self.slots // self.n_ep] if failures else done
         sums = self.sums
         if np.count_nonzero(finished):
+            if self.recorder is not None:
+                terminated = self.lockstep.terminated[finished]
+                self.recorder.end(self.slots[finished], terminated, self.seen(obs[finished]))
             self.end(finished)
             if sums is not None:
                 sums.add(obs[~finished])

@@ -88,10 +88,13 @@ class BoxHead(ActionHead):
     """Box(k,): k outputs squashed by tanh and scaled to the bounds, or clipped to them.
 
     With `squash=False` the outputs are the actions themselves, clipped (ARS's linear policies);
-    sampling adds Gaussian noise before the tanh or the clip.
+    sampling adds Gaussian noise before the tanh or the clip. `std` is one for every dimension,
+    or a `(k,)` array of one per dimension (PPO's learned std).
     """
 
-    def __init__(self, low: np.ndarray, high: np.ndarray, std: float, squash: bool = True) -> None:
+    def __init__(
+        self, low: np.ndarray, high: np.ndarray, std: float | np.ndarray, squash: bool = True
+    ) -> None:
         self.low = np.asarray(low, dtype=np.float32)
         self.high = np.asarray(high, dtype=np.float32)
         self.n_outputs = int(self.low.size)

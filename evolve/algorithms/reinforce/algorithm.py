@@ -15,11 +15,11 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from evolve import invariants
+from evolve.algorithms import gradients
 from evolve.algorithms.optimizers import Adam
 from evolve.algorithms.reinforce import gradient as pg
 from evolve.config.fields import setting
 from evolve.core.algorithm import POLICY_GRADIENT, Algorithm
-from evolve.policies import noise
 from evolve.policies.heads import BoxHead
 from evolve.policies.mlp import MLPLayout
 from evolve.policies.vectors import ParameterVectors
@@ -97,13 +97,9 @@ class Reinforce(Algorithm[ReinforceSettings]):
     def _box_samples(self, evaluation: "Evaluation", obs: np.ndarray) -> np.ndarray:
         """The pre-tanh samples u = z + std * eps, eps regenerated from the counter-based noise."""
         head = self.layout.head
-        if evaluation.sample_key is None or not isinstance(head, BoxHead):
+        if not isinstance(head, BoxHead):
             raise ValueError("Box samples are regenerated from a sampled Box evaluation")
-        episode = np.concatenate([np.full(len(e.obs), e.episode) for e in evaluation.trajectories])
-        step = np.concatenate([np.arange(len(e.obs)) for e in evaluation.trajectories])
-        dims = np.arange(head.n_outputs)[None, :]
-        ids = np.zeros((len(step), 1), dtype=np.int64)
-        eps = noise.normal(evaluation.sample_key, ids, episode[:, None], step[:, None], dims)
+        eps = gradients.box_noise(head, evaluation)
         return pg.forward(self.layout, self.params, obs).z + head.std * eps
 
     def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

@@ -55,6 +55,7 @@ class Dynamics:
         self._env: Any = gym.make(info.id, disable_env_checker=True, **info.kwargs).unwrapped
         self._constants: Any = self._env  # its attributes are the constants of the dynamics
         self.state = np.empty((0, 0))
+        self.terminated = np.zeros(0, dtype=bool)  # of the last step: ended by the env itself
         self.configure(self._env)
 
     def configure(self, env: Any) -> None:
@@ -80,6 +81,7 @@ class Dynamics:
     def step(self, actions: np.ndarray) -> Step:
         """Step every live slot; episodes at the time limit are done (truncated)."""
         obs, rewards, done = self.advance(actions)
+        self.terminated = done
         self._elapsed += 1
         if self._elapsed >= self._limit:
             done = np.ones_like(done)

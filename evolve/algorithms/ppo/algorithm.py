@@ -1,0 +1,298 @@
+"""PPO (Schulman et al. 2017), the gradient baseline users compare evolution against.
+
+An actor (the `[policy]` MLP, and for a Box action space a learned state-independent log std) and
+a separate value network (`value_hidden`, the policy's activation, one linear output), trained
+together by one Adam on the clipped surrogate, the value loss and the entropy bonus
+(`evolve.algorithms.ppo.objective`), over `epochs` passes of shuffled minibatches, each step's
+gradient clipped to a global norm.
+
+A generation is one rollout of the current policy: `evaluation.episodes` whole episodes played in
+lockstep by evolve's pool, with sampled actions. Stable-Baselines3 instead steps each env slot a
+fixed number of steps and carries unfinished episodes over to the next rollout; evolve's
+evaluations play whole episodes from seeds derived from (run seed, generation, episode), which is
+what makes a run bit-identical for any workers, backend and resume point, so an env's state never
+outlives a generation. The time limit still truncates an episode, and GAE then bootstraps from the
+value of its final observation, as SB3 does (0 after a terminal state). The batch is every step of
+the generation's episodes, so its size varies; a minibatch is `minibatch_size` steps of it (the
+last of an epoch up to that), and a batch smaller than one minibatch is one minibatch.
+
+With `normalize_reward`, the rewards PPO learns from are divided by the running std of the
+discounted return, then clipped (SB3's `VecNormalize(norm_reward=True)`); the history and the
+held-out returns are the env's own. Observation normalisation is evolve's (`policy.normalize_obs`).
+The champion is the current policy; its greedy actions (the arg-max, or the mean squashed or
+clipped as `policy.box_actions` says) are the held-out evaluation's.
+"""
+
+import math
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from evolve import invariants
+from evolve.algorithms import gradients
+from evolve.algorithms.optimizers import Adam
+from evolve.algorithms.ppo import objective
+from evolve.algorithms.ppo.representation import GaussianVectors
+from evolve.config.fields import setting
+from evolve.core.algorithm import POLICY_GRADIENT, Algorithm
+from evolve.errors import UsageError
+from evolve.policies.heads import BoxHead
+from evolve.policies.mlp import MLPLayout
+from evolve.policies.normalization import Moments, ObsStats
+from evolve.policies.vectors import ParameterVectors
+
+if TYPE_CHECKING:
+    from evolve.config import Config, Sources
+    from evolve.config.sections import PolicySection
+    from evolve.envs import EnvInfo
+    from evolve.evaluation import Evaluation
+    from evolve.policies.base import Representation
+
+ADAM_EPS = 1e-5  # Stable-Baselines3's PPO optimizer
+RETURN_EPS = 1e-8  # SB3 VecNormalize's epsilon under the square root
+
+
+@dataclass(frozen=True)
+class PPOSettings:
+    """The `[ppo]` section (defaults: Stable-Baselines3's PPO)."""
+
+    learning_rate: float = setting(3e-4, above=0.0, doc="Adam learning rate")
+    lr_decay: bool = setting(False, doc="decay the learning rate linearly to 0 over the budget")
+    decay_generations: int = setting(
+        0, low=0, doc="the decay's budget in generations (0: run.generations)"
+    )
+    decay_env_steps: int = setting(
+        0, low=0, doc="the decay's budget in training env steps (0: run.max_env_steps)"
+    )
+    discount: float = setting(0.99, low=0.0, high=1.0, doc="discount factor gamma")
+    gae_lambda: float = setting(0.95, low=0.0, high=1.0, doc="GAE lambda")
+    clip_range: float = setting(0.2, above=0.0, doc="clip range eps of the probability ratio")
+    clip_range_vf: float = setting(
+        0.0, low=0.0, doc="clip range of the value prediction's change (0: not clipped)"
+    )
+    ent_coef: float = setting(0.0, low=0.0, doc="weight of the entropy bonus")
+    vf_coef: float = setting(0.5, low=0.0, doc="weight of the value loss")
+    max_grad_norm: float = setting(0.5, above=0.0, doc="global gradient-norm clip")
+    epochs: int = setting(10, low=1, doc="passes over a generation's steps")
+    minibatch_size: int = setting(64, low=1, doc="steps per gradient step")
+    normalize_advantage: bool = setting(True, doc="standardise advantages in each minibatch")
+    normalize_reward: bool = setting(
+        False, doc="divide rewards by the running std of the discounted return"
+    )
+    reward_clip: float = setting(10.0, above=0.0, doc="clip of the scaled rewards")
+    log_std_init: float = setting(0.0, doc="initial log std of Box actions")
+    value_hidden: tuple[int, ...] = setting([64, 64], low=1, doc="value network's hidden layers")
+
+
+def orthogonal(layout: MLPLayout, output_gain: float, rng: np.random.Generator) -> np.ndarray:
+    """Orthogonal weights (gain sqrt(2) on hidden layers, `output_gain` on the last), zero biases.
+
+    Stable-Baselines3's initialisation: 0.01 for the policy's output, 1 for the value's.
+    """
+    parts = []
+    sizes = list(zip(layout.sizes[:-1], layout.sizes[1:], strict=True))
+    for k, (n_in, n_out) in enumerate(sizes):
+        gain = output_gain if k == len(sizes) - 1 else math.sqrt(2.0)
+        a = rng.standard_normal((max(n_in, n_out), min(n_in, n_out)))
+        q, r = np.linalg.qr(a)
+        q = q * np.sign(np.diag(r))
+        w = q if n_in >= n_out else q.T
+        parts += [gain * w.ravel(), np.zeros(n_out)]
+    return np.concatenate(parts)
+
+
+class PPO(Algorithm[PPOSettings]):
+    """Proximal policy optimisation on evolve's MLPs: a generation is one rollout and its epochs."""
+
+    name = "ppo"
+    Settings = PPOSettings
+    needs = POLICY_GRADIENT
+    config_defaults: ClassVar[dict[str, dict[str, Any]]] = {
+        "policy": {"hidden": [64, 64], "activation": "tanh"},
+        "evaluation": {"episodes": 8},
+        "run": {"generations": 1000},
+    }
+
+    @classmethod
+    def representation_for(
+        cls, settings: PPOSettings, policy: "PolicySection", info: "EnvInfo"
+    ) -> "Representation[Any]":
+        """The `[policy]` MLP's rows, with a log std per action dimension for a Box space."""
+        plain = ParameterVectors.from_policy(policy, info)
+        if isinstance(plain.layout.head, BoxHead):
+            return GaussianVectors(plain.layout)
+        return plain
+
+    @classmethod
+    def resolve_with(
+        cls, settings: PPOSettings, config: "Config", sources: "Sources | None"
+    ) -> PPOSettings:
+        """The decay's budget from the run's; a minibatch no generation can fill is refused."""
+        most = config.evaluation.episodes * config.env.max_episode_steps
+        if settings.minibatch_size > most:
+            origin = sources.origin("ppo", "minibatch_size") if sources else "config"
+            raise UsageError(
+                f"{origin}: ppo.minibatch_size = {settings.minibatch_size}: must be at most the "
+                f"steps a generation can play (evaluation.episodes x env.max_episode_steps = {most})"
+            )
+        return replace(
+            settings,
+            decay_generations=settings.decay_generations or config.run.generations,
+            decay_env_steps=settings.decay_env_steps or config.run.max_env_steps,
+        )
+
+    def __init__(
+        self,
+        settings: PPOSettings,
+        representation: ParameterVectors,
+        rng: np.random.Generator,
+    ):
+        super().__init__(settings, representation, rng)
+        actor = representation.layout
+        critic = gradients.value_layout(actor.sizes[0], settings.value_hidden, actor.activation)
+        k = actor.head.n_outputs if isinstance(actor.head, BoxHead) else 0
+        self.shape = objective.Parameters(actor, critic, k)
+        self.theta = np.concatenate(
+            [
+                orthogonal(actor, 0.01, rng),
+                np.full(k, float(settings.log_std_init)),
+                orthogonal(critic, 1.0, rng),
+            ]
+        )
+        self.adam = Adam(self.shape.size, lr=settings.learning_rate, eps=ADAM_EPS)
+        self.returns = ObsStats.empty(1)  # of the discounted returns, for `normalize_reward`
+        self.generations = 0  # told so far, and their env steps: the decay's progress
+        self.env_steps = 0
+        self.coefficients = objective.Coefficients(
+            settings.clip_range,
+            settings.clip_range_vf,
+            settings.vf_coef,
+            settings.ent_coef,
+            settings.normalize_advantage,
+        )
+
+    def ask(self) -> np.ndarray:
+        """The current policy (the actor, and its log std for a Box space), the one candidate."""
+        actor, log_std, _ = self.shape.split(self.theta)
+        row = actor if log_std is None else np.concatenate([actor, log_std])
+        return row.astype(np.float32)[None]
+
+    def tell(self, fitness: np.ndarray, evaluation: "Evaluation | None" = None) -> None:
+        """Learn from the generation's episodes: GAE, then `epochs` of minibatch Adam steps."""
+        if evaluation is None or not evaluation.trajectories:
+            raise ValueError("PPO learns from its recorded episodes: tell it the evaluation")
+        self.generations += 1
+        self.env_steps += evaluation.env_steps
+        if evaluation.failed[0]:
+            return  # NaN/inf met: nothing to learn from; the session has already warned
+        with np.errstate(over="ignore", invalid="ignore"):  # checked below
+            batch = self._batch(evaluation)
+            if not all(np.isfinite(a).all() for a in (batch.advantages, batch.returns)):
+                return
+            self.adam.lr = self._learning_rate()
+            for _ in range(self.settings.epochs):
+                order = self.rng.permutation(len(batch.obs))
+                for rows in np.array_split(order, -(-len(order) // self.settings.minibatch_size)):
+                    gradient, _ = objective.loss_gradient(
+                        self.shape, self.theta, batch[rows], self.coefficients
+                    )
+                    if not np.isfinite(gradient).all():
+                        continue
+                    gradient = objective.clipped_by_norm(gradient, self.settings.max_grad_norm)
+                    self.theta = self.adam.step(self.theta, -gradient)
+
+    def _learning_rate(self) -> float:
+        """The learning rate, decayed linearly over the budget (the part left of it)."""
+        s = self.settings
+        if not s.lr_decay:
+            return s.learning_rate
+        used = self.generations / s.decay_generations if s.decay_generations else 0.0
+        if s.decay_env_steps:
+            used = max(used, self.env_steps / s.decay_env_steps)
+        return s.learning_rate * max(1.0 - used, 1e-8)
+
+    def _batch(self, evaluation: "Evaluation") -> objective.Batch:
+        """The generation's steps with their old log-probabilities, values, advantages, targets."""
+        episodes = evaluation.trajectories
+        actor, log_std, critic = self.shape.split(self.theta)
+        obs = np.concatenate([e.obs for e in episodes])
+        z = gradients.forward(self.shape.actor, actor, obs).z
+        head = self.shape.actor.head
+        actions = np.concatenate([e.actions for e in episodes])
+        if isinstance(head, BoxHead) and log_std is not None:
+            played = np.exp(log_std.astype(np.float32)).astype(np.float64)  # the workers' std
+            actions = z + played * gradients.box_noise(head, evaluation)
+        old_log_prob = gradients.head_log_prob(head, z, actions, log_std)
+        values = gradients.forward(self.shape.critic, critic, obs).z[:, 0]
+        rewards = self._scaled_rewards([e.rewards for e in episodes])
+        final = [e.final_obs for e in episodes if not e.terminated and e.final_obs is not None]
+        bootstrap = iter(
+            gradients.forward(self.shape.critic, critic, np.stack(final)).z[:, 0] if final else []
+        )
+        advantages, targets = [], []
+        start = 0
+        s = self.settings
+        for e, r in zip(episodes, rewards, strict=True):
+            stop = start + len(e.obs)
+            tail = next(bootstrap) if not e.terminated and e.final_obs is not None else 0.0
+            a, target = objective.gae(r, values[start:stop], float(tail), s.discount, s.gae_lambda)
+            advantages.append(a)
+            targets.append(target)
+            start = stop
+        return objective.Batch(
+            obs, actions, old_log_prob, values, np.concatenate(advantages), np.concatenate(targets)
+        )
+
+    def _scaled_rewards(self, rewards: list[np.ndarray]) -> list[np.ndarray]:
+        """The rewards divided by the running std of the discounted return, and clipped.
+
+        The running statistics first take in this generation's discounted returns
+        G_t = gamma G_{t-1} + r_t (restarting at each episode), merged in episode order.
+        """
+        s = self.settings
+        if not s.normalize_reward:
+            return rewards
+        for r in rewards:
+            running = np.empty(len(r))
+            total = 0.0
+            for t, reward in enumerate(r):
+                total = s.discount * total + reward
+                running[t] = total
+            if len(r):
+                mean = running.mean()
+                m2 = float(((running - mean) ** 2).sum())
+                self.returns.add(Moments(np.array([len(r)]), np.array([[mean]]), np.array([[m2]])))
+        scale = math.sqrt(float(self.returns.variance[0]) + RETURN_EPS)
+        return [np.clip(r / scale, -s.reward_clip, s.reward_clip) for r in rewards]
+
+    def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """Actor, log std and value network, Adam's state, the return statistics, the counters."""
+        arrays, meta = super().state()
+        adam_arrays, adam_meta = self.adam.state()
+        arrays = {
+            **arrays,
+            "theta": self.theta.copy(),
+            **{f"adam_{k}": v for k, v in adam_arrays.items()},
+            **{f"returns_{k}": v for k, v in self.returns.to_arrays().items()},
+        }
+        meta = {
+            **meta,
+            "adam": adam_meta,
+            "generations": self.generations,
+            "env_steps": self.env_steps,
+        }
+        return arrays, meta
+
+    def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+        """Return to a saved state: finite parameters, Adam's state, the statistics, counters."""
+        super().restore(arrays, meta)
+        self.theta = invariants.real_array("theta", arrays["theta"], self.theta.shape)
+        adam = {k.removeprefix("adam_"): v for k, v in arrays.items() if k.startswith("adam_")}
+        self.adam.restore(adam, meta["adam"])
+        returns = {
+            k.removeprefix("returns_"): v for k, v in arrays.items() if k.startswith("returns_")
+        }
+        self.returns = ObsStats.from_arrays(returns, 1)
+        self.generations = invariants.integer("generations", meta["generations"])
+        self.env_steps = invariants.integer("env_steps", meta["env_steps"])

@@ -15,14 +15,22 @@ from evolve.errors import UsageError
 
 MAX_BYTES = 1 << 20
 """The largest TOML file read (1 MiB; a resolved config is about 1 KiB)."""
+COMMON_NAMES = ("run", "env", "policy", "evaluation")
+"""The common sections, which an algorithm's section may override for its own runs."""
 
 
 class Sources:
-    """Raw values by (section, key), each with the place it came from."""
+    """Raw values by (section, key), each with the place it came from.
+
+    `overrides` holds a file's per-algorithm tables: `[ppo.policy]` in a preset is what the
+    preset's `[policy]` becomes when ppo is the algorithm run, by algorithm, then (section, key),
+    with the value and the file it came from (`for_algorithm` applies them).
+    """
 
     def __init__(self) -> None:
         self.values: dict[tuple[str, str], Any] = {}
         self.origins: dict[tuple[str, str], str] = {}
+        self.overrides: dict[str, dict[tuple[str, str], tuple[Any, str]]] = {}
 
     def set(self, section: str, key: str, value: Any, origin: str) -> None:
         """Set one value (a later set wins)."""
@@ -37,15 +45,33 @@ class Sources:
         """An independent copy."""
         other = Sources()
         other.values, other.origins = dict(self.values), dict(self.origins)
+        other.overrides = {name: dict(table) for name, table in self.overrides.items()}
         return other
 
     def add_table(self, table: dict[str, Any], origin: str) -> None:
-        """Add a parsed TOML document: sections of keys."""
+        """Add a parsed TOML document: sections of keys, and algorithms' override tables."""
         for section, body in table.items():
             if not isinstance(body, dict):
                 raise UsageError(f"{origin}: {section} = {body!r}: expected a [section] of keys")
             for key, value in body.items():
-                self.set(section, key, value, origin)
+                if section not in COMMON_NAMES and key in COMMON_NAMES and isinstance(value, dict):
+                    own = self.overrides.setdefault(section, {})
+                    for name, item in value.items():
+                        own[(key, name)] = (item, origin)
+                else:
+                    self.set(section, key, value, origin)
+
+    def for_algorithm(self, algorithm: str) -> "Sources":
+        """A copy with `algorithm`'s override tables applied.
+
+        An override replaces what its own file set in the common section, or its default; a
+        value from anywhere else (a flag, `--set`, an override of the API) stays.
+        """
+        other = self.copy()
+        for (section, key), (value, origin) in self.overrides.get(algorithm, {}).items():
+            if self.origins.get((section, key), origin) == origin:
+                other.set(section, key, value, f"{origin} [{algorithm}.{section}]")
+        return other
 
     def apply(self, text: str) -> None:
         """Apply one `section.key=value` (`--set`); nested keys merge into the table there."""

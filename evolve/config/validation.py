@@ -111,12 +111,32 @@ def build_section(name: str, cls: type[Any], sources: Sources) -> Any:
     return built
 
 
+def _check_overrides(sources: Sources, registered: Mapping[str, Any]) -> None:
+    """`UsageError` for an override table of no algorithm, or a bad key or value in one."""
+    for algorithm, table in sources.overrides.items():
+        for (section, key), (value, origin) in table.items():
+            where = f"{algorithm}.{section}.{key}"
+            if algorithm not in registered:
+                known = ", ".join(registered)
+                raise UsageError(
+                    f"{origin}: [{algorithm}.{section}]: overrides for no algorithm (known: {known})"
+                )
+            if (section, key) == ("run", "algorithm"):
+                raise UsageError(f"{origin}: {where}: an override cannot choose the algorithm")
+            try:
+                check_value(COMMON[section], section, key, value)
+            except ValueError as exc:
+                raise UsageError(f"{origin}: {where} = {show(value)}: {exc}") from None
+
+
 def build(sources: Sources) -> Config:
     """Validate raw values into a `Config`; raises `UsageError` on the first bad value.
 
-    The selected algorithm's defaults for other sections (`Algorithm.config_defaults`) sit below
-    every source. Besides the common sections, the config holds the selected algorithm's section
-    and every other algorithm section a source set (each validated).
+    The selected algorithm's override tables (`[ppo.policy]`: `Sources.for_algorithm`) replace
+    what their file set in those sections; its defaults for other sections
+    (`Algorithm.config_defaults`) sit below every source. Besides the common sections, the config
+    holds the selected algorithm's section and every other algorithm section a source set (each
+    validated).
     """
     registered = algorithms()
     known = [*COMMON, *registered]
@@ -126,9 +146,10 @@ def build(sources: Sources) -> Config:
                 f"{sources.origin(section, key)}: unknown section [{section}] "
                 f"(known: {', '.join(known)})"
             )
+    _check_overrides(sources, registered)
     run = build_section("run", COMMON["run"], sources)
     cls = registered[run.algorithm]
-    sources = sources.copy()
+    sources = sources.for_algorithm(run.algorithm)
     for section, values in cls.config_defaults.items():
         for key, value in values.items():
             if (section, key) not in sources.values:

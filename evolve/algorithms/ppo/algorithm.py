@@ -28,6 +28,7 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from evolve import invariants
 from evolve.algorithms import gradients
@@ -186,7 +187,12 @@ class PPO(Algorithm[PPOSettings]):
         self.env_steps += evaluation.env_steps
         if evaluation.failed[0]:
             return  # NaN/inf met: nothing to learn from; the session has already warned
-        with np.errstate(over="ignore", invalid="ignore"):  # checked below
+        # One BLAS thread: the products are small (a thread pool costs more than it gains, and
+        # far more on a loaded machine), and their bits never depend on the machine's cores.
+        with (
+            threadpool_limits(limits=1, user_api="blas"),
+            np.errstate(over="ignore", invalid="ignore"),
+        ):
             batch = self._batch(evaluation)
             if not all(np.isfinite(a).all() for a in (batch.advantages, batch.returns)):
                 return

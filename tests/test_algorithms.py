@@ -29,6 +29,8 @@ SMALL = {  # settings for the contract's tiny runs
     "pgpe": {"pgpe.pop_size": 10},
     "ars": {"ars.directions": 4, "ars.top_directions": 2},
     "cma-es": {"cma-es.pop_size": 8},
+    "ppo": {"ppo.minibatch_size": 32, "ppo.decay_env_steps": 1000},  # the preset's 256 is more
+    # than a tiny run's steps, and its decay runs over a budget the tiny runs do not set
 }
 
 

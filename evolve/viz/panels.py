@@ -27,8 +27,8 @@ FAMILIES = {
     "pgpe": "OpenAI-ES · PGPE · ARS",
     "ars": "OpenAI-ES · PGPE · ARS",
     "cma-es": "CMA-ES",
-    "reinforce": "REINFORCE · PPO",
-    "ppo": "REINFORCE · PPO",
+    "reinforce": "REINFORCE",
+    "ppo": "PPO",
 }
 """Algorithm -> family: selection over a population, gradient estimates from perturbations,
 covariance adaptation, policy gradients."""

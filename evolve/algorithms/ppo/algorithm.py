@@ -59,12 +59,11 @@ class PPOSettings:
     """The `[ppo]` section (defaults: Stable-Baselines3's PPO)."""
 
     learning_rate: float = setting(3e-4, above=0.0, doc="Adam learning rate")
-    lr_decay: bool = setting(False, doc="decay the learning rate linearly to 0 over the budget")
-    decay_generations: int = setting(
-        0, low=0, doc="the decay's budget in generations (0: run.generations)"
+    lr_decay: bool = setting(
+        False, doc="decay the learning rate linearly to 0 over decay_env_steps"
     )
     decay_env_steps: int = setting(
-        0, low=0, doc="the decay's budget in training env steps (0: run.max_env_steps)"
+        0, low=0, doc="training env steps of the decay (0: run.max_env_steps)"
     )
     discount: float = setting(0.99, low=0.0, high=1.0, doc="discount factor gamma")
     gae_lambda: float = setting(0.95, low=0.0, high=1.0, doc="GAE lambda")
@@ -129,7 +128,11 @@ class PPO(Algorithm[PPOSettings]):
     def resolve_with(
         cls, settings: PPOSettings, config: "Config", sources: "Sources | None"
     ) -> PPOSettings:
-        """The decay's budget from the run's; a minibatch no generation can fill is refused."""
+        """The decay's budget from the run's; a minibatch no generation can fill is refused.
+
+        The decay runs over env steps, never generations: `resume --generations` may raise the
+        generation limit, and a resumed run must go on as if it had never stopped.
+        """
         most = config.evaluation.episodes * config.env.max_episode_steps
         if settings.minibatch_size > most:
             origin = sources.origin("ppo", "minibatch_size") if sources else "config"
@@ -137,11 +140,14 @@ class PPO(Algorithm[PPOSettings]):
                 f"{origin}: ppo.minibatch_size = {settings.minibatch_size}: must be at most the "
                 f"steps a generation can play (evaluation.episodes x env.max_episode_steps = {most})"
             )
-        return replace(
-            settings,
-            decay_generations=settings.decay_generations or config.run.generations,
-            decay_env_steps=settings.decay_env_steps or config.run.max_env_steps,
-        )
+        budget = settings.decay_env_steps or config.run.max_env_steps
+        if settings.lr_decay and not budget:
+            origin = sources.origin("ppo", "lr_decay") if sources else "config"
+            raise UsageError(
+                f"{origin}: ppo.lr_decay = true: decays over env steps: set run.max_env_steps "
+                "or ppo.decay_env_steps"
+            )
+        return replace(settings, decay_env_steps=budget)
 
     def __init__(
         self,
@@ -163,8 +169,7 @@ class PPO(Algorithm[PPOSettings]):
         )
         self.adam = Adam(self.shape.size, lr=settings.learning_rate, eps=ADAM_EPS)
         self.returns = ObsStats.empty(1)  # of the discounted returns, for `normalize_reward`
-        self.generations = 0  # told so far, and their env steps: the decay's progress
-        self.env_steps = 0
+        self.env_steps = 0  # played by the generations told so far: the decay's progress
         self.coefficients = objective.Coefficients(
             settings.clip_range,
             settings.clip_range_vf,
@@ -183,7 +188,6 @@ class PPO(Algorithm[PPOSettings]):
         """Learn from the generation's episodes: GAE, then `epochs` of minibatch Adam steps."""
         if evaluation is None or not evaluation.trajectories:
             raise ValueError("PPO learns from its recorded episodes: tell it the evaluation")
-        self.generations += 1
         self.env_steps += evaluation.env_steps
         if evaluation.failed[0]:
             return  # NaN/inf met: nothing to learn from; the session has already warned
@@ -209,14 +213,11 @@ class PPO(Algorithm[PPOSettings]):
                     self.theta = self.adam.step(self.theta, -gradient)
 
     def _learning_rate(self) -> float:
-        """The learning rate, decayed linearly over the budget (the part left of it)."""
+        """The learning rate, decayed linearly with the part of the step budget left."""
         s = self.settings
         if not s.lr_decay:
             return s.learning_rate
-        used = self.generations / s.decay_generations if s.decay_generations else 0.0
-        if s.decay_env_steps:
-            used = max(used, self.env_steps / s.decay_env_steps)
-        return s.learning_rate * max(1.0 - used, 1e-8)
+        return s.learning_rate * max(1.0 - self.env_steps / s.decay_env_steps, 1e-8)
 
     def _batch(self, evaluation: "Evaluation") -> objective.Batch:
         """The generation's steps with their old log-probabilities, values, advantages, targets."""
@@ -285,7 +286,6 @@ class PPO(Algorithm[PPOSettings]):
         meta = {
             **meta,
             "adam": adam_meta,
-            "generations": self.generations,
             "env_steps": self.env_steps,
         }
         return arrays, meta
@@ -300,5 +300,4 @@ class PPO(Algorithm[PPOSettings]):
             k.removeprefix("returns_"): v for k, v in arrays.items() if k.startswith("returns_")
         }
         self.returns = ObsStats.from_arrays(returns, 1)
-        self.generations = invariants.integer("generations", meta["generations"])
         self.env_steps = invariants.integer("env_steps", meta["env_steps"])

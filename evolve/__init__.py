@@ -44,11 +44,11 @@ _ALGORITHMS.declare(
 )
 _ALGORITHMS.declare("random", "evolve.algorithms.random_search:RandomSearch")
 _ALGORITHMS.declare("reinforce", "evolve.algorithms.reinforce:Reinforce", compare=True)
-_ALGORITHMS.declare("ppo", "evolve.algorithms.ppo:PPO")
 _ALGORITHMS.declare("openai-es", "evolve.algorithms.openai_es:OpenAIES")
 _ALGORITHMS.declare("pgpe", "evolve.algorithms.pgpe:PGPE")
 _ALGORITHMS.declare("cma-es", "evolve.algorithms.cma_es:CMAES")
 _ALGORITHMS.declare("ars", "evolve.algorithms.ars:ARS")
+_ALGORITHMS.declare("ppo", "evolve.algorithms.ppo:PPO")
 
 _EXPORTS = {
     "make_config": "evolve.api",

@@ -50,7 +50,7 @@ def test_compare_refuses_unknown_algorithms(tmp_path):
     assert result.returncode == 2
     assert result.stderr.strip() == (
         "evolve: error: --algos ga,cmaes: unknown algorithm cmaes (known: ga, neat, random, reinforce, "
-        "openai-es, pgpe, cma-es, ars)"
+        "openai-es, pgpe, cma-es, ars, ppo)"
     )
 
 

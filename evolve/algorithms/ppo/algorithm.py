@@ -133,12 +133,13 @@ class PPO(Algorithm[PPOSettings]):
         The decay runs over env steps, never generations: `resume --generations` may raise the
         generation limit, and a resumed run must go on as if it had never stopped.
         """
-        most = config.evaluation.episodes * config.env.max_episode_steps
-        if settings.minibatch_size > most:
+        episodes, steps = config.evaluation.episodes, config.env.max_episode_steps
+        if settings.minibatch_size > episodes * steps:
             origin = sources.origin("ppo", "minibatch_size") if sources else "config"
             raise UsageError(
                 f"{origin}: ppo.minibatch_size = {settings.minibatch_size}: must be at most the "
-                f"steps a generation can play (evaluation.episodes x env.max_episode_steps = {most})"
+                "steps a generation can play (evaluation.episodes x env.max_episode_steps = "
+                f"{episodes} x {steps} = {episodes * steps})"
             )
         budget = settings.decay_env_steps or config.run.max_env_steps
         if settings.lr_decay and not budget:

@@ -47,7 +47,7 @@ def gae(
 
     >>> a, r = gae(np.array([1.0, 1.0]), np.array([0.5, 0.5]), 0.0, discount=0.5, lam=1.0)
     >>> a.tolist(), r.tolist()
-    [[1.0, 0.5], [1.5, 1.0]]
+    ([1.0, 0.5], [1.5, 1.0])
 
     """
     rewards = np.asarray(rewards, dtype=np.float64)

@@ -37,7 +37,7 @@ class Needs:
     """What an algorithm needs of its training evaluations, and how the session reads them.
 
     The defaults suit a population method, which learns from fitness alone. A policy-gradient
-    method (REINFORCE; PPO would be another) learns from the episodes of its one current policy:
+    method (REINFORCE, PPO) learns from the episodes of its one current policy:
     `POLICY_GRADIENT`.
 
     Attributes:

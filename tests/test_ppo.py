@@ -56,7 +56,7 @@ def test_loss_gradient_matches_central_differences(head_name, clip_vf):
     shape, theta, batch, c = problem(head_name, clip_vf)
     gradient, terms = objective.loss_gradient(shape, theta, batch, c)
     assert terms.loss == pytest.approx(objective.loss(shape, theta, batch, c).loss)
-    assert 0 < terms.clip_fraction < 1 and terms.entropy != 0 and terms.value > 0
+    assert 0 < terms.clip_fraction < 1 and terms.entropy != 0 and terms.value_loss > 0
     h = 1e-6
     numeric = np.empty(shape.size)
     for j in range(shape.size):
@@ -122,7 +122,7 @@ def test_clip_gradient_is_zero_beyond_the_clip_and_unclipped_inside(advantage, o
     )
     unclipped = -ratio * advantage * by_log_prob  # d(-r A)/dtheta
     clipped_side = (advantage > 0 and ratio > 1.2) or (advantage < 0 and ratio < 0.8)
-    assert current.policy == pytest.approx(
+    assert current.policy_loss == pytest.approx(
         -min(ratio * advantage, np.clip(ratio, 0.8, 1.2) * advantage)
     )
     if clipped_side:

@@ -36,7 +36,7 @@ from evolve.algorithms.optimizers import Adam
 from evolve.algorithms.ppo import objective
 from evolve.algorithms.ppo.representation import GaussianVectors
 from evolve.config.fields import setting
-from evolve.core.algorithm import POLICY_GRADIENT, Algorithm
+from evolve.core.algorithm import POLICY_GRADIENT, Algorithm, Recorded, Records
 from evolve.errors import UsageError
 from evolve.policies.heads import BoxHead
 from evolve.policies.mlp import MLPLayout
@@ -51,6 +51,9 @@ if TYPE_CHECKING:
     from evolve.policies.base import Representation
 
 ADAM_EPS = 1e-5  # Stable-Baselines3's PPO optimizer
+#: The history's extra columns: the generation's learning rate, and the means over its minibatches
+#: of the loss's pieces (as Stable-Baselines3 logs them; empty when it learned nothing).
+COLUMNS = ("learning_rate", "policy_loss", "value_loss", "entropy", "clip_fraction")
 RETURN_EPS = 1e-8  # SB3 VecNormalize's epsilon under the square root
 
 
@@ -108,6 +111,7 @@ class PPO(Algorithm[PPOSettings]):
     name = "ppo"
     Settings = PPOSettings
     needs = POLICY_GRADIENT
+    records = Records(columns=COLUMNS)
     config_defaults: ClassVar[dict[str, dict[str, Any]]] = {
         "policy": {"hidden": [64, 64], "activation": "tanh"},
         "evaluation": {"episodes": 8},
@@ -171,6 +175,7 @@ class PPO(Algorithm[PPOSettings]):
         self.adam = Adam(self.shape.size, lr=settings.learning_rate, eps=ADAM_EPS)
         self.returns = ObsStats.empty(1)  # of the discounted returns, for `normalize_reward`
         self.env_steps = 0  # played by the generations told so far: the decay's progress
+        self.learned: dict[str, float] = {}  # the last generation's `COLUMNS`
         self.coefficients = objective.Coefficients(
             settings.clip_range,
             settings.clip_range_vf,
@@ -181,15 +186,20 @@ class PPO(Algorithm[PPOSettings]):
 
     def ask(self) -> np.ndarray:
         """The current policy (the actor, and its log std for a Box space), the one candidate."""
-        actor, log_std, _ = self.shape.split(self.theta)
-        row = actor if log_std is None else np.concatenate([actor, log_std])
-        return row.astype(np.float32)[None]
+        return self.theta[: self.shape.actor.n_params + self.shape.n_log_std].astype(np.float32)[
+            None
+        ]
+
+    def record(self, champion: int | None) -> Recorded:
+        """The generation's learning rate and the means of its loss's pieces (`COLUMNS`)."""
+        return Recorded(values=self.learned)
 
     def tell(self, fitness: np.ndarray, evaluation: "Evaluation | None" = None) -> None:
         """Learn from the generation's episodes: GAE, then `epochs` of minibatch Adam steps."""
         if evaluation is None or not evaluation.trajectories:
             raise ValueError("PPO learns from its recorded episodes: tell it the evaluation")
         self.env_steps += evaluation.env_steps
+        self.learned = {}
         if evaluation.failed[0]:
             return  # NaN/inf met: nothing to learn from; the session has already warned
         # One BLAS thread: the products are small (a thread pool costs more than it gains, and
@@ -202,16 +212,23 @@ class PPO(Algorithm[PPOSettings]):
             if not all(np.isfinite(a).all() for a in (batch.advantages, batch.returns)):
                 return
             self.adam.lr = self._learning_rate()
+            terms = []
             for _ in range(self.settings.epochs):
                 order = self.rng.permutation(len(batch.obs))
                 for rows in np.array_split(order, -(-len(order) // self.settings.minibatch_size)):
-                    gradient, _ = objective.loss_gradient(
+                    gradient, pieces = objective.loss_gradient(
                         self.shape, self.theta, batch[rows], self.coefficients
                     )
                     if not np.isfinite(gradient).all():
                         continue
                     gradient = objective.clipped_by_norm(gradient, self.settings.max_grad_norm)
                     self.theta = self.adam.step(self.theta, -gradient)
+                    terms.append(pieces)
+            if terms:
+                self.learned = {
+                    "learning_rate": self.adam.lr,
+                    **{k: float(np.mean([getattr(t, k) for t in terms])) for k in COLUMNS[1:]},
+                }
 
     def _learning_rate(self) -> float:
         """The learning rate, decayed linearly with the part of the step budget left."""

@@ -131,11 +131,11 @@ class Coefficients:
 
 @dataclass(frozen=True)
 class Terms:
-    """The pieces of a minibatch's loss, and what the gradient needs of them."""
+    """A minibatch's loss and its pieces, with the fraction of ratios beyond the clip."""
 
     loss: float
-    policy: float
-    value: float
+    policy_loss: float
+    value_loss: float
     entropy: float
     clip_fraction: float
 

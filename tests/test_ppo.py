@@ -5,6 +5,7 @@ import pytest
 from helpers import TINY, one_line_error, outcome, run_cli, usage_error
 
 import evolve
+from evolve import compare as comparison
 from evolve import config
 from evolve.algorithms import gradients
 from evolve.algorithms.ppo import objective
@@ -273,3 +274,12 @@ def test_ppo_learns_cartpole_in_a_few_thousand_steps(tmp_path):
     )
     result = evolve.run(cfg, name="learn", directory=tmp_path)
     assert result.outcome.eval_return is not None and result.outcome.eval_return >= 300
+
+
+def test_compare_runs_ppo_with_the_presets_settings_on_the_budget(tmp_path):
+    curves = comparison.run_all(None, None, ["ppo"], 1, 4000, tmp_path, workers=1)
+    (curve,) = curves
+    assert curve.job.algorithm == "ppo" and len(curve.returns) >= 1
+    cfg = config.load_file(tmp_path / curve.job.name / "config.toml")
+    assert cfg.run.max_env_steps == 4000 and cfg.algorithm.decay_env_steps == 4000
+    assert cfg.policy.hidden == (64, 64) and cfg.algorithm.minibatch_size == 256

@@ -238,8 +238,8 @@ def entropy(head: ActionHead, z: np.ndarray, log_std: np.ndarray | None = None) 
         logp = _log_softmax(z)
         return -(np.exp(logp) * logp).sum(axis=1)
     if isinstance(head, BoxHead):
-        per_dim = np.log(_std(head, log_std)) + GAUSSIAN_ENTROPY
-        return np.full(len(z), np.sum(per_dim * np.ones(head.n_outputs)))
+        per_dim = np.broadcast_to(np.log(_std(head, log_std)) + GAUSSIAN_ENTROPY, head.n_outputs)
+        return np.full(len(z), per_dim.sum())
     raise TypeError(f"unsupported action head {type(head).__name__}")
 
 

@@ -156,7 +156,7 @@ class _Recorder:
         self.rewards.append(rewards)
 
     def end(self, slots: np.ndarray, terminated: np.ndarray, final_obs: np.ndarray) -> None:
-        """How the episodes of the finished slots ended, and what their policy saw last."""
+        """How the episodes of the finished slots ended, and what their policy would see next."""
         for slot, ended, obs in zip(slots.tolist(), terminated.tolist(), final_obs, strict=True):
             self.ends[slot] = (ended, obs)
 

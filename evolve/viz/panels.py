@@ -28,6 +28,7 @@ FAMILIES = {
     "ars": "OpenAI-ES · PGPE · ARS",
     "cma-es": "CMA-ES",
     "reinforce": "REINFORCE",
+    "ppo": "PPO",
 }
 """Algorithm -> family: selection over a population, gradient estimates from perturbations,
 covariance adaptation, policy gradients."""

@@ -13,6 +13,10 @@ return of every run (mean +- std), with the best one measured.
     python benchmarks/solves.py lunarlander                                 # 10 seeds
     python benchmarks/solves.py lunarlander --algos ga,neat,reinforce,openai-es,pgpe,cma-es,ars
     python benchmarks/solves.py bipedalwalker --algos cma-es,pgpe --minutes 30 --seeds 1
+    python benchmarks/solves.py cartpole --algos cma-es,ga --vary evaluation.starts=shared,own
+
+`--vary KEY=A,B` runs each algorithm once per value of KEY (arms named `ALGO KEY=VALUE`), the
+seeds of every arm the same.
     python benchmarks/solves.py --smoke
 
 With `--keep DIR` the runs stay in DIR as `PRESET-ALGO-sSEED`, for `evolve plot --dir DIR`.
@@ -78,6 +82,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--minutes", type=float, default=30.0, help="wall-clock limit per run")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--vary", metavar="KEY=A,B", help="an arm per value of KEY, per algorithm")
     parser.add_argument("--keep", metavar="DIR", help="keep the runs in DIR (for `evolve plot`)")
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
     args = parser.parse_args()
@@ -89,17 +94,23 @@ def main() -> None:
         args.preset, args.seeds = "cartpole", 1
         overrides |= {"run.generations": 2, "run.eval_episodes": 2, "env.max_episode_steps": 20}
     algos = (args.algos or evolve.make_config(args.preset).run.algorithm).split(",")
+    varied: list[tuple[str, dict[str, Any]]] = [("", {})]
+    if args.vary:
+        key, _, values = args.vary.partition("=")
+        assignments = [parse_assignment(f"{key}={v}") for v in values.split(",")]
+        varied = [(f" {key}={v}", {f"{s}.{k}": v}) for s, k, v in assignments]
     print(machine())
     rows, summary = [], []
-    for algo in algos:
+    for algo, (label, values) in [(a, v) for a in algos for v in varied]:
+        arm = f"{algo}{label}"
         runs = []
         for seed in range(args.seeds):
-            run_overrides = {**overrides, "run.algorithm": algo, "run.seed": seed}
+            run_overrides = {**overrides, **values, "run.algorithm": algo, "run.seed": seed}
             r = one_run(args.preset, run_overrides, args.minutes, args.keep)
             runs.append(r)
             rows.append(
                 [
-                    f"{algo} seed {seed}",
+                    f"{arm} seed {seed}",
                     r["reason"],
                     f"{r['generations']:,}",
                     f"{r['env_steps']:,}",
@@ -113,7 +124,7 @@ def main() -> None:
         last = np.array([r["last"] for r in runs])
         summary.append(
             [
-                algo,
+                arm,
                 f"{sum(r['solved'] for r in runs)}/{len(runs)}",
                 median_of(runs, "env_steps", ",.0f"),
                 median_of(runs, "episodes", ",.0f"),

@@ -9,10 +9,13 @@ and an algorithm of your own can be checked the same way before you trust its ru
 It checks, on tiny budgets of CartPole-v1 (or the env you name): `ask` gives a batch its
 representation accepts, finite, and the same one until `tell`; the same seed gives the same
 candidates and another seed others; NaN (failed) candidates and all-NaN generations do not break
-it; `record()` gives only the columns and files its `records` declare; its `state()` survives
-the checkpoint format (JSON metadata and arrays, no pickle) and a restored copy goes on exactly
-as the original; a run interrupted and resumed equals a run that never stopped, and a run on 2
-worker processes equals a serial one, history and champion alike.
+it; `start_groups` gives every candidate a start group under each `evaluation.starts` it can
+play, two candidates a group under "pairs"; `record()` gives only the columns and files its
+`records` declare; its `state()` survives the checkpoint format (JSON metadata and arrays, no
+pickle) and a restored copy goes on exactly as the original; a run interrupted and resumed
+equals a run that never stopped, and a run on 2 worker processes, in 3 chunks each, equals a
+serial one, history and champion alike (with the `evaluation.starts` of `overrides`, or the
+algorithm's own).
 A broken clause raises `ContractError` naming it, with what the algorithm's code raised, if it
 raised, as its cause.
 """
@@ -29,7 +32,7 @@ import numpy as np
 
 from evolve import api
 from evolve.config import Config, resolve
-from evolve.core import seeding, selected, store
+from evolve.core import seeding, selected, starts, store
 from evolve.core.algorithm import Algorithm, Needs, Recorded, Records
 from evolve.core.registry import ALGORITHMS
 from evolve.core.session import generation_inputs
@@ -136,6 +139,7 @@ def _check_units(fixture: _Fixture) -> None:
     )
     _require(_same(first, fixture.asked(algorithm)), "ask() gives the same candidates until tell")
     _check_center(rep, algorithm)
+    _check_start_groups(fixture.cls, len(first))
     _require(_same(first, fixture.asked(fixture.new())), "the same seed gives the same candidates")
     _require(not _same(first, fixture.asked(fixture.new(1))), "another seed gives others")
 
@@ -179,6 +183,19 @@ def _check_record(algorithm: Algorithm) -> None:
     )
 
 
+def _check_start_groups(cls: type[Algorithm[Any]], asked: int) -> None:
+    """`start_groups` numbers each candidate's group from 0, two candidates a group for pairs."""
+    for setting in starts.valid(cls):
+        clause = f"start_groups({setting!r}, {asked}) gives each candidate a group from 0 up"
+        with _clause(clause):
+            groups = np.asarray(cls.start_groups(setting, asked))
+        _require(groups.shape == (asked,) and groups.dtype.kind in "iu", clause)
+        _require(set(groups.tolist()) == set(range(int(groups.max()) + 1)), clause)
+        if setting == "pairs":
+            sizes = np.bincount(groups)
+            _require(bool((sizes == 2).all()), "start_groups('pairs') puts two candidates a group")
+
+
 def _check_center(rep: "Representation[Any]", algorithm: Algorithm) -> None:
     """`center()` is None, or one finite candidate its representation accepts."""
     clause = "center() is None or one finite candidate its representation accepts"
@@ -213,12 +230,12 @@ def _check_runs(name: str, overrides: Mapping[str, Any], directory: Path) -> Non
 
     with _clause("a serial run ends with a history and a champion"):
         expected = outcome(run("serial", **{"evaluation.backend": "serial"}))
+    chunked = {"evaluation.workers": 2, "evaluation.chunks_per_worker": 3}
     with _clause("a run on 2 worker processes ends with a history and a champion"):
-        pooled = outcome(
-            run("pooled", **{"evaluation.backend": "process", "evaluation.workers": 2})
-        )
+        pooled = outcome(run("pooled", **{"evaluation.backend": "process", **chunked}))
     _require(
-        pooled == expected, "a run on 2 worker processes equals a serial run (history and champion)"
+        pooled == expected,
+        "a run on 2 worker processes, in 3 chunks each, equals a serial run (history and champion)",
     )
     generations = int(overrides["run.generations"])
     with _clause("a run resumed from its checkpoint ends with a history and a champion"):

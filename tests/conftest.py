@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
+from evolve.core import starts
 from evolve.core.registry import ALGORITHMS
 
 settings.register_profile("ci", derandomize=True)  # CI explores the same examples every run
@@ -18,9 +19,13 @@ collect_ignore = ["data"]  # saved runs and the script that made them, not tests
 sys.path.insert(0, str(TESTS))  # for fake_envs
 
 
-@pytest.fixture(params=sorted(ALGORITHMS))
-def algorithm_name(request):
-    """Every registered algorithm: contract tests run once per entry of the registry."""
+@pytest.fixture(
+    params=[(name, s) for name in sorted(ALGORITHMS) for s in starts.valid(ALGORITHMS[name])],
+    ids="-".join,
+)
+def algorithm_and_starts(request):
+    """Every registered algorithm with each `evaluation.starts` it can play: contract tests run
+    once per entry of the registry and start setting."""
     return request.param
 
 

@@ -32,9 +32,11 @@ SMALL = {  # settings for the contract's tiny runs
 }
 
 
-def test_contract(algorithm_name, tmp_path):
-    overrides = SMALL.get(algorithm_name, {})
-    check_algorithm(ALGORITHMS[algorithm_name], overrides=overrides, directory=tmp_path)
+def test_contract(algorithm_and_starts, tmp_path):
+    """Each start setting: serial = 2 workers in 3 chunks each = resumed from a checkpoint."""
+    name, starts = algorithm_and_starts
+    overrides = {**SMALL.get(name, {}), "evaluation.starts": starts}
+    check_algorithm(ALGORITHMS[name], overrides=overrides, directory=tmp_path)
 
 
 def vectors(n_inputs=2, hidden=(2,)):

@@ -13,7 +13,7 @@ checkpoint taken between generations holds no noise at all, and one taken betwee
 """
 
 from abc import abstractmethod
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -60,6 +60,14 @@ class AntitheticSearch(Algorithm[S]):
 
     theta: np.ndarray
     pairs: int
+    mirrored_pairs: ClassVar[bool] = True
+
+    @classmethod
+    def start_groups(cls, starts: str, asked: int) -> np.ndarray:
+        """As `Algorithm.start_groups`; under "pairs" rows 2i and 2i + 1 (pair i) form group i."""
+        if starts == "pairs":
+            return np.arange(asked, dtype=np.int64) // 2
+        return super().start_groups(starts, asked)
 
     def __init__(
         self, settings: S, representation: "ParameterVectors", rng: np.random.Generator

@@ -29,6 +29,11 @@ Where the reference code (modestyachts/ARS, `code/ars.py`) differs from the pape
 directions whose max reward is at or above the 100 (1 - b / N) percentile, which keeps more than
 b on ties and divides by the number kept; it silently lowers b to N when b > N (a config error
 here). We keep exactly b, ties broken by index.
+
+Episode starts: each candidate its own (`starts = "own"`, `evolve.core.starts`), as the reference
+code plays them: each worker seeds its env once (`env.seed(env_seed)` in `Worker.__init__`) and
+every rollout, the + and the - of a direction alike, starts from the next `env.reset()`
+(`Worker.rollout`, `code/ars.py`).
 """
 
 from dataclasses import dataclass
@@ -98,6 +103,7 @@ class ARS(AntitheticSearch[ARSSettings]):
     name = "ars"
     Settings = ARSSettings
     config_defaults: ClassVar[dict[str, dict[str, Any]]] = {"policy": {"hidden": []}}
+    starts: ClassVar[str] = "own"  # the reference code's (see the module's docstring)
 
     @classmethod
     def population_size(cls, settings: ARSSettings, n_params: int) -> int:

@@ -25,10 +25,15 @@ Where the reference code differs from the paper:
 - It draws eps from a fixed shared table of float32 noise; here eps is fresh float64 noise.
 - Ties between equal ranks: its `argsort` breaks them in an unspecified order, `centered_ranks`
   by index (so within a tied pair F(+) ranks above F(-)).
+
+Episode starts: each candidate its own (`starts = "own"`, `evolve.core.starts`), as the reference
+code plays them: a worker's + and - rollouts of one noise index each call `policy.rollout(env)`
+(`run_worker`, `es_distributed/es.py`), which starts from an unseeded `env.reset()`
+(`Policy.rollout`, `es_distributed/policies.py`): the two of a pair do not share a start.
 """
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -89,6 +94,7 @@ class OpenAIES(AntitheticSearch[OpenAIESSettings]):
 
     name = "openai-es"
     Settings = OpenAIESSettings
+    starts: ClassVar[str] = "own"  # the reference code's (see the module's docstring)
 
     def __init__(
         self,

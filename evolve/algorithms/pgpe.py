@@ -28,10 +28,16 @@ Defaults are those of the ClipUp paper's LunarLanderContinuous experiment, as Ev
 center_learning_rate = max_speed / 2 = 0.15 (the paper's rule; that script now uses 0.75 x
 max_speed), radius_init 4.5 = 15 x max_speed (that script's rule for every experiment),
 stdev_learning_rate 0.1, and momentum 0.9 and stdev_max_change 0.2, EvoTorch's own defaults.
+
+Episode starts: each candidate its own (`starts = "own"`, `evolve.core.starts`), as EvoTorch
+plays them: `GymNE._rollout` (`neuroevolution/gymne.py`) starts every episode with a `reset_env`
+of the problem's one env, never reseeded, so the two of a pair start apart. estool's PEPG shares
+one seed within a pair (`train.py`: `seeds = seeds + seeds` when antithetic, its `es.py` putting
++eps and -eps half a population apart): `evaluation.starts = "pairs"` plays it that way.
 """
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -116,6 +122,7 @@ class PGPE(AntitheticSearch[PGPESettings]):
 
     name = "pgpe"
     Settings = PGPESettings
+    starts: ClassVar[str] = "own"  # EvoTorch's (see the module's docstring)
 
     def __init__(
         self, settings: PGPESettings, representation: "ParameterVectors", rng: np.random.Generator

@@ -19,6 +19,8 @@ if TYPE_CHECKING:
 
         Settings: type[Any]
         config_defaults: Mapping[str, Mapping[str, Any]]
+        starts: str
+        mirrored_pairs: bool
 
         def resolve_config(self, settings: Any, info: EnvInfo, sources: Sources | None) -> Any:
             """Its settings with what depends on the env resolved."""

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 from evolve.config.plugins import algorithms
 from evolve.config.sources import Sources
-from evolve.config.validation import Config, selected_only_problems
+from evolve.config.validation import Config, selected_only_problems, starts_problems
 from evolve.errors import UsageError
 
 if TYPE_CHECKING:
@@ -41,6 +41,7 @@ def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, "En
         vectorized = dynamics_used(info, config.evaluation.vector_env)[0] is not None
         config = config.replace("evaluation", chunks_per_worker=1 if vectorized else 4)
     selected_only_problems(config, origins)
+    starts_problems(config, origins)
     name = config.run.algorithm
     settings = algorithms()[name].resolve_config(config.algorithm, info, origins)
     if settings != config.algorithm:  # validated as any value of the section is

@@ -13,6 +13,10 @@ from typing import Any
 from evolve.config.fields import coerce, setting
 from evolve.config.plugins import algorithms
 
+#: Which candidates of a generation play the same episode starts (`evaluation.starts`): all of
+#: them (common random numbers), each mirrored pair, or each candidate on its own.
+STARTS = ("shared", "pairs", "own")
+
 
 @dataclass(frozen=True)
 class RunSection:
@@ -93,6 +97,12 @@ class EvaluationSection:
     """The `[evaluation]` section: fitness and where it is computed."""
 
     episodes: int = setting(5, low=1, doc="episodes per fitness evaluation")
+    starts: str = setting(
+        "shared",
+        choices=STARTS,
+        doc="which candidates share episode starts: all, each mirrored pair, or none "
+        "(default: the algorithm's)",
+    )
     reward_shift: float = setting(
         0.0, doc="subtracted from each reward the algorithm learns from (history: the env's own)"
     )

@@ -114,9 +114,10 @@ def build_section(name: str, cls: type[Any], sources: Sources) -> Any:
 def build(sources: Sources) -> Config:
     """Validate raw values into a `Config`; raises `UsageError` on the first bad value.
 
-    The selected algorithm's defaults for other sections (`Algorithm.config_defaults`) sit below
-    every source. Besides the common sections, the config holds the selected algorithm's section
-    and every other algorithm section a source set (each validated).
+    The selected algorithm's defaults for other sections (`Algorithm.config_defaults`, and its
+    `Algorithm.starts` for `evaluation.starts`) sit below every source. Besides the common
+    sections, the config holds the selected algorithm's section and every other algorithm
+    section a source set (each validated).
     """
     registered = algorithms()
     known = [*COMMON, *registered]
@@ -129,10 +130,12 @@ def build(sources: Sources) -> Config:
     run = build_section("run", COMMON["run"], sources)
     cls = registered[run.algorithm]
     sources = sources.copy()
+    defaults = {("evaluation", "starts"): cls.starts}
     for section, values in cls.config_defaults.items():
-        for key, value in values.items():
-            if (section, key) not in sources.values:
-                sources.set(section, key, value, f"{run.algorithm} defaults")
+        defaults.update({(section, key): value for key, value in values.items()})
+    for (section, key), value in defaults.items():
+        if (section, key) not in sources.values:
+            sources.set(section, key, value, f"{run.algorithm} defaults")
     common = {name: build_section(name, section, sources) for name, section in COMMON.items()}
     chosen = {run.algorithm} | {s for s, _ in sources.values if s in registered}
     own = {name: build_section(name, registered[name].Settings, sources) for name in chosen}
@@ -144,11 +147,33 @@ def sections() -> dict[str, type[Any]]:
     return {**COMMON, **{name: cls.Settings for name, cls in algorithms().items()}}
 
 
-def load_file(path: Path) -> Config:
-    """A config from a TOML file alone (a run's `config.toml`)."""
+#: Keys added since runs were first saved, with the value every run saved without them played
+#: (a saved run reads as it was made, whatever its algorithm's default is now).
+ADDED_SINCE_SAVED = {("evaluation", "starts"): "shared"}
+
+
+def saved_sources(path: Path) -> Sources:
+    """The sources of a run's `config.toml`, and the value of each key it predates."""
     sources = Sources()
     sources.add_table(read_toml(path), str(path))
-    return build(sources)
+    for (section, key), value in ADDED_SINCE_SAVED.items():
+        if (section, key) not in sources.values:
+            sources.set(section, key, value, f"{path} (saved before {section}.{key} existed)")
+    return sources
+
+
+def load_file(path: Path) -> Config:
+    """A config from a run's `config.toml` alone."""
+    return build(saved_sources(path))
+
+
+def starts_problems(config: Config, sources: Sources | None) -> None:
+    """`UsageError` for `evaluation.starts = "pairs"` with an algorithm that has no pairs."""
+    starts, name = config.evaluation.starts, config.run.algorithm
+    if starts == "pairs" and not algorithms()[name].mirrored_pairs:
+        origin = sources.origin("evaluation", "starts") if sources else "config"
+        message = f"--algo {name} has no mirrored pairs (use shared or own)"
+        raise _problem(origin, "evaluation", "starts", starts, message)
 
 
 def selected_only_problems(config: Config, sources: Sources | None) -> None:

@@ -99,6 +99,13 @@ class Algorithm(ABC, Generic[S]):
     Settings: ClassVar[type[Any]]
     #: Defaults this algorithm brings to other sections, below presets, files and flags.
     config_defaults: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
+    #: Which of a generation's candidates share episode starts unless `evaluation.starts` says
+    #: otherwise: "shared" (all of them: common random numbers), "pairs" (each mirrored pair),
+    #: "own" (each candidate its own). The default of the config's key, below every source.
+    starts: ClassVar[str] = "shared"
+    #: Whether its candidates come in mirrored pairs, which `evaluation.starts = "pairs"` needs
+    #: (`start_groups` then says which candidates form a pair).
+    mirrored_pairs: ClassVar[bool] = False
     #: What its training evaluations must give it, and how the session reads them.
     needs: ClassVar[Needs] = Needs()
     #: What it records beside the session's history (filled each generation by `record`).
@@ -143,6 +150,20 @@ class Algorithm(ABC, Generic[S]):
         the values returned as it does any other.
         """
         return settings
+
+    @classmethod
+    def start_groups(cls, starts: str, asked: int) -> np.ndarray:
+        """The start group of each of `asked` candidates, `(asked,)` ints from 0 up.
+
+        Candidates of one group play the same episode starts (`evolve.core.starts`): one group
+        for all under "shared", one per candidate under "own"; an algorithm with
+        `mirrored_pairs` says which candidates form each pair, for "pairs".
+        """
+        if starts == "shared":
+            return np.zeros(asked, dtype=np.int64)
+        if starts == "own":
+            return np.arange(asked, dtype=np.int64)
+        raise ValueError(f"{cls.name} has no mirrored pairs for starts = {starts!r}")
 
     @abstractmethod
     def ask(self) -> Any:

@@ -26,7 +26,17 @@ from typing import Any
 import numpy as np
 
 from evolve.config import Config
-from evolve.core import checkpoint, history, machine, pinned, rundir, seeding, selected, store
+from evolve.core import (
+    checkpoint,
+    history,
+    machine,
+    pinned,
+    rundir,
+    seeding,
+    selected,
+    starts,
+    store,
+)
 from evolve.core.algorithm import Algorithm, Recorded
 from evolve.core.champion import playable
 from evolve.core.checkpoint import SessionState
@@ -36,6 +46,7 @@ from evolve.core.signals import GenerationAbandoned, GracefulStop
 from evolve.core.stop import Stop
 from evolve.errors import RunFailure, UsageError
 from evolve.evaluation import Evaluation, Evaluator, PlayOptions
+from evolve.evaluation.rollout import Seeds
 from evolve.policies.normalization import ObsFilter, ObsStats
 
 log = logging.getLogger("evolve.session")
@@ -95,12 +106,13 @@ class Snapshot:
 
 def generation_inputs(
     config: Config, algorithm: "Algorithm[Any]", generation: int, obs_filter: ObsFilter | None
-) -> tuple[Any, int, list[int], PlayOptions]:
+) -> tuple[Any, int, Seeds, PlayOptions]:
     """What a generation evaluates, and how.
 
     Returns the asked candidates, then the center if the algorithm has one (as one batch); how
-    many were asked; the episode seeds; and how they play (`obs_filter`: the statistics of the
-    generations before; None without normalisation).
+    many were asked; the episode seeds (`starts.training_seeds`: shared, or a row each); and how
+    they play (`obs_filter`: the statistics of the generations before; None without
+    normalisation).
     """
     rep = algorithm.representation
     batch = rep.batch(algorithm.ask())
@@ -109,7 +121,7 @@ def generation_inputs(
     if center is not None:
         batch = rep.concat(batch, rep.batch(center))
     seed = config.run.seed
-    seeds = seeding.training_episode_seeds(seed, generation, config.evaluation.episodes)
+    seeds = starts.training_seeds(config, type(algorithm), generation, asked, center is not None)
     sampled = algorithm.needs.sampled_actions or config.policy.stochastic
     options = PlayOptions(
         sample_key=seeding.sampling_key(seed, generation) if sampled else None,

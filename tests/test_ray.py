@@ -300,6 +300,20 @@ def test_private_local_ray_gives_the_process_backend_history(tmp_path, ray_home,
     print(f"private Ray run: {time.monotonic() - started:.1f} s")
 
 
+@pytest.mark.parametrize("setting", ["shared", "pairs", "own"])
+def test_each_start_setting_gives_on_ray_the_process_backends_history(tmp_path, ray_home, setting):
+    """`evaluation.starts`, each setting: the Ray backend plays the seeds the process pool does."""
+    args = [*TINY, "--algo", "openai-es", "--set", f"evaluation.starts={setting}", "--workers", 2]
+    env = dict(os.environ, PYTHONPATH=str(TESTS))
+    pooled = evolve(["run", *args, "--name", "p"], tmp_path, env)
+    assert pooled.returncode == 0, pooled.stderr
+    on_ray = evolve(["run", *args, "--backend", "ray", "--name", "r"], tmp_path, ray_home.cli_env())
+    assert on_ray.returncode == 0, on_ray.stderr
+    runs = tmp_path / "populations"
+    assert f'starts = "{setting}"' in (runs / "r" / "config.toml").read_text()
+    assert outcome(runs / "r") == outcome(runs / "p")
+
+
 @pytest.mark.parametrize("mode", ["kill", "hang"])
 def test_a_ray_worker_that_dies_or_hangs_once_is_replaced_and_results_are_identical(
     tmp_path, ray_home, reference, mode

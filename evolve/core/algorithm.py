@@ -163,7 +163,7 @@ class Algorithm(ABC, Generic[S]):
             return np.zeros(asked, dtype=np.int64)
         if starts == "own":
             return np.arange(asked, dtype=np.int64)
-        raise ValueError(f"{cls.name} has no mirrored pairs for starts = {starts!r}")
+        raise ValueError(f"{cls.__name__} has no mirrored pairs for starts = {starts!r}")
 
     @abstractmethod
     def ask(self) -> Any:

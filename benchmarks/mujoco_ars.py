@@ -24,13 +24,12 @@ the slowest in the medians):
     python benchmarks/mujoco_ars.py --envs halfcheetah --arms evolve,evolve-pairs,plain,plain-common \
         --first-seed 7 --seeds 8 --generations 120
 
-- `evolve`: evolve as it is: every candidate of a generation starts from the same states (common
-  random numbers).
-- `evolve-pairs`: evolve with each antithetic pair on its own start (the centre on another), the
-  two of a pair still on the same one. Not an evolve option: the benchmark swaps the session's
-  episode seeds for these, as an experiment on the design question.
-- `evolve-episodes`: evolve with each candidate (and the centre) on its own start, as the plain
-  ARS plays them; the same swap.
+- `evolve`: evolve as it is: ARS's default `evaluation.starts = "own"`, each candidate (and the
+  centre) on its own start, as the plain ARS plays them.
+- `evolve-pairs`: evolve with `evaluation.starts = "pairs"`: each antithetic pair on its own
+  start (the centre on another), the two of a pair on the same one.
+- `evolve-common`: evolve with `evaluation.starts = "shared"`: every candidate of a generation
+  starts from the same states (common random numbers).
 - `plain`: the plain ARS, each episode on its own start (the reference code's way).
 - `plain-common`: the plain ARS with all of an iteration's episodes on one start.
 - `plain-evolve`: the plain ARS, its own starts, with the other choices evolve makes: biases, a
@@ -39,31 +38,33 @@ the slowest in the medians):
 """
 
 import argparse
-import contextlib
 import math
 import statistics
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from functools import partial
 from typing import Any
 
-import numpy as np
 from support import plain_ars
 from support.measure import load, machine, table
 
 import evolve
-from evolve.core import seeding, session
-
-# SeedSequence streams evolve itself never draws from (see evolve.core.seeding): the starts of
-# the experiment arms, by how many consecutive candidates share one.
-OWN_STARTS_STREAMS = {2: 7, 1: 8}
 
 
 def evolve_run(
-    preset: str, seed: int, workers: int, smoke: dict[str, Any], keep: str | None = None
+    preset: str,
+    seed: int,
+    workers: int,
+    smoke: dict[str, Any],
+    keep: str | None = None,
+    starts: str | None = None,
 ) -> plain_ars.Result:
-    """evolve's run of the preset (kept in `keep`), summed up as the plain ARS sums up its own."""
+    """evolve's run of the preset (kept in `keep`), summed up as the plain ARS sums up its own.
+
+    `starts`: its `evaluation.starts` (default: the preset's algorithm's).
+    """
     overrides = {
+        **({} if starts is None else {"evaluation.starts": starts}),
         "run.seed": seed,
         "run.eval_every": 1,
         "run.eval_block": 5,
@@ -84,50 +85,6 @@ def evolve_run(
         seconds=outcome.seconds - outcome.eval_seconds,
         eval_return=held[-1] if held else float("nan"),
     )
-
-
-@contextlib.contextmanager
-def own_starts(share: int) -> Iterator[None]:
-    """evolve's sessions, while inside, with every `share` consecutive candidates on their own
-    episode starts (2: each antithetic pair; 1: each candidate), the centre on another."""
-    original = session.generation_inputs
-    stream = OWN_STARTS_STREAMS[share]
-
-    def inputs(config: Any, algorithm: Any, generation: int, obs_filter: Any) -> Any:
-        batch, asked, _, options = original(config, algorithm, generation, obs_filter)
-        groups, episodes = asked // share, config.evaluation.episodes
-        centre = len(batch) - asked  # 1 with a centre, 0 without
-        own = np.array(
-            [
-                [
-                    seeding._seed_int(config.run.seed, stream, generation, k, e)
-                    for e in range(episodes)
-                ]
-                for k in range(groups + centre)  # the centre's last
-            ],
-            dtype=np.int64,
-        )
-        rows = np.concatenate([np.repeat(own[:groups], share, axis=0), own[groups:]])
-        return batch, asked, rows, options
-
-    session.generation_inputs = inputs
-    try:
-        yield
-    finally:
-        session.generation_inputs = original
-
-
-def evolve_own_starts_run(
-    share: int,
-    preset: str,
-    seed: int,
-    workers: int,
-    smoke: dict[str, Any],
-    keep: str | None = None,
-) -> plain_ars.Result:
-    """`evolve_run` with `own_starts(share)`."""
-    with own_starts(share):
-        return evolve_run(preset, seed, workers, smoke, keep)
 
 
 def plain_run(
@@ -166,8 +123,8 @@ def runners(keep: str | None) -> dict[str, Runner]:
     """The arms `--arms` chooses from, by name."""
     return {
         "evolve": partial(evolve_run, keep=keep),
-        "evolve-pairs": partial(evolve_own_starts_run, 2, keep=keep),
-        "evolve-episodes": partial(evolve_own_starts_run, 1, keep=keep),
+        "evolve-pairs": partial(evolve_run, keep=keep, starts="pairs"),
+        "evolve-common": partial(evolve_run, keep=keep, starts="shared"),
         "plain": plain_run,
         "plain-common": partial(plain_run, starts="common"),
         "plain-evolve": partial(plain_run, evolve_choices=True),

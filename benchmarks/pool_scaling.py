@@ -58,6 +58,7 @@ from evolve.config import Config
 from evolve.core.session import generation_inputs
 from evolve.errors import UsageError
 from evolve.evaluation import Evaluator, PlayOptions
+from evolve.evaluation.rollout import Seeds
 from evolve.policies.normalization import ObsStats
 
 
@@ -125,7 +126,7 @@ def reference_rate(pool: multiprocessing.pool.Pool, processes: int, n: int) -> f
     return processes * n / (time.perf_counter() - start)
 
 
-def generation_zero(cfg: Config, evaluator: Evaluator) -> tuple[Any, list[int], PlayOptions]:
+def generation_zero(cfg: Config, evaluator: Evaluator) -> tuple[Any, Seeds, PlayOptions]:
     """What a run's generation 0 evaluates: its candidates (and centre), seeds and options."""
     algorithm = api.new_algorithm(cfg, evaluator)
     obs_dim = evaluator.setup.info.obs_dim

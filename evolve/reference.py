@@ -13,7 +13,8 @@ import dataclasses
 import typing
 from typing import Any
 
-from evolve.config.sections import COMMON
+from evolve.config.sections import COMMON, EvaluationSection
+from evolve.core.algorithm import Algorithm
 from evolve.core.registry import ALGORITHMS
 
 COMMAND = "python -m evolve.reference > docs/configuration-reference.md"
@@ -76,11 +77,12 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def section(name: str, cls: type[Any]) -> str:
-    """One section's heading, its docstring's first line and a table of its keys."""
+def section(name: str, cls: type[Any], brings: str = "") -> str:
+    """One section's heading, its docstring's first line, `brings`, and a table of its keys."""
     hints = typing.get_type_hints(cls)
     summary = (cls.__doc__ or "").strip().splitlines()[0]
-    lines = [f"## [{name}]", "", summary, "", "| key | type | default | valid | meaning |"]
+    lines = [f"## [{name}]", "", summary, "", *([brings, ""] if brings else [])]
+    lines += ["| key | type | default | valid | meaning |"]
     lines.append("|---|---|---|---|---|")
     for field in dataclasses.fields(cls):
         default = (
@@ -99,18 +101,33 @@ def section(name: str, cls: type[Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def brought(algorithm: type[Algorithm[Any]]) -> str:
+    """The defaults an algorithm brings to other sections, as a sentence ('' if none differ).
+
+    >>> brought(ALGORITHMS["ars"])
+    'Selected, it brings defaults to other sections: `policy.hidden = []`, `evaluation.starts = "own"`.'
+    """
+    values = {
+        f"{s}.{k}": v for s, keys in algorithm.config_defaults.items() for k, v in keys.items()
+    }
+    if algorithm.starts != EvaluationSection.starts:
+        values["evaluation.starts"] = algorithm.starts
+    listed = ", ".join(f"`{key} = {_value(value)}`" for key, value in values.items())
+    return f"Selected, it brings defaults to other sections: {listed}." if values else ""
+
+
 def page() -> str:
     """The whole reference: the common sections, then each built-in algorithm's.
 
     An algorithm registered at run time (`evolve.register`) is not evolve's to document.
     """
     builtin = [
-        (name, cls.Settings)
+        section(name, cls.Settings, brought(cls))
         for name, cls in ALGORITHMS.items()
         if cls.__module__.startswith("evolve.algorithms.")
     ]
-    sections = [*COMMON.items(), *builtin]
-    return "\n".join([_INTRO, *(section(name, cls) for name, cls in sections)])
+    common = [section(name, cls) for name, cls in COMMON.items()]
+    return "\n".join([_INTRO, *common, *builtin])
 
 
 if __name__ == "__main__":

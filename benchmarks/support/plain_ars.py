@@ -11,8 +11,8 @@ iteration whose evaluation reaches the threshold is reported; the evaluations' t
 are not counted, so the baseline is timed at its best.
 
 Every training episode starts from its own reset seed, as in the reference code; `starts="common"`
-gives all of an iteration's episodes one seed instead (evolve's common random numbers), to tell
-the two apart.
+gives all of an iteration's episodes one seed instead (evolve's `evaluation.starts = "shared"`,
+common random numbers), to tell the two apart.
 
 `evolve_choices=True` makes the other choices evolve's ARS makes where the paper's code makes
 none, to tell whether they are what costs evolve episodes: a bias per action (M gets a column

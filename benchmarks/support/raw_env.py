@@ -13,10 +13,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 from evolve import envs
 from evolve.envs import EnvInfo
 from evolve.evaluation import Evaluation
+from evolve.evaluation.rollout import Seeds
 
 
 def missing_package(module: str | None, extra: str) -> str | None:
@@ -34,14 +36,19 @@ class Replay:
     actions: list[Any]
 
 
-def replays(evaluation: Evaluation, seeds: Sequence[int], discrete: bool) -> list[Replay]:
+def replays(evaluation: Evaluation, seeds: Seeds, discrete: bool) -> list[Replay]:
     """The recorded episodes of an evaluation (made with `PlayOptions(record=True)`).
 
-    Discrete actions become Python ints, Box actions the rows of their float32 array: what
-    evolve's `SubEnvLoop` passes to `step`.
+    `seeds` are the evaluation's: E shared ones, or a `(P, E)` row per individual. Discrete
+    actions become Python ints, Box actions the rows of their float32 array: what evolve's
+    `SubEnvLoop` passes to `step`.
     """
+    rows = seeds if isinstance(seeds, np.ndarray) and seeds.ndim == 2 else None
     return [
-        Replay(int(seeds[t.episode]), t.actions.tolist() if discrete else list(t.actions))
+        Replay(
+            int(seeds[t.episode] if rows is None else rows[t.individual, t.episode]),
+            t.actions.tolist() if discrete else list(t.actions),
+        )
         for t in evaluation.trajectories
     ]
 

@@ -182,8 +182,8 @@ class Algorithm(ABC, Generic[S]):
         """The one candidate this algorithm stands behind, or None.
 
         A distribution-based method returns its mean: the session evaluates it beside `ask`'s
-        candidates, on the same episodes (its env steps counted), and only it can become the
-        champion. None (the default): the champion is the best of the asked candidates.
+        candidates (its env steps counted; on their episodes, or on its own start: see
+        `evolve.core.starts`), and only it can become the champion. None (the default): the champion is the best of the asked candidates.
         """
         return None
 

@@ -7,7 +7,8 @@ files, the champion file, checkpoints and the reporters.
 
 The champion is the best contender by training fitness so far (a tie goes to the newer), where
 the contenders are the asked candidates, or the algorithm's `center()` when it has one (the
-distribution mean of an evolution strategy, evaluated on the same episodes as the candidates);
+distribution mean of an evolution strategy, evaluated beside the candidates: on their episodes,
+or on its own start, `evolve.core.starts`);
 for an algorithm whose one candidate is its current policy (`Needs.current_policy`), the latest one.
 It is saved with the observation filter it was evaluated with.
 """

@@ -183,7 +183,8 @@ class Algorithm(ABC, Generic[S]):
 
         A distribution-based method returns its mean: the session evaluates it beside `ask`'s
         candidates (its env steps counted; on their episodes, or on its own start: see
-        `evolve.core.starts`), and only it can become the champion. None (the default): the champion is the best of the asked candidates.
+        `evolve.core.starts`), and only it can become the champion. None (the default): the
+        champion is the best of the asked candidates.
         """
         return None
 

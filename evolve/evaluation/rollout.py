@@ -2,8 +2,9 @@
 
 Slot `p * E + e` is individual p's episode e; every individual plays the same E episode seeds
 (common random numbers), unless each is given its own row of seeds (`evaluation.starts` other
-than "shared", or a held-out evaluation cut into blocks of episodes). An episode stops costing env work as soon as it ends; an individual leaves
-the forward pass once all its episodes have ended. An individual whose observation, reward or
+than "shared", or a held-out evaluation cut into blocks of episodes). An episode stops costing
+env work as soon as it ends; an individual leaves the forward pass once all its episodes have
+ended. An individual whose observation, reward or
 network output is NaN or inf, or whose return overflows, is marked failed and stopped. With an
 observation filter, the policy sees (and a recording keeps) filtered observations; with
 `obs_stats`, the raw observations each policy saw are summed up per individual (their

@@ -6,9 +6,8 @@ import pytest
 from helpers import outcome, setup_for
 
 import evolve
-from evolve.core import checkpoint, selected, store
+from evolve.core import checkpoint, selected, starts, store
 from evolve.core.registry import ALGORITHMS
-from evolve.core.seeding import training_episode_seeds
 from evolve.envs.lockstep import open_lockstep
 from evolve.evaluation import Evaluator, PlayOptions
 from evolve.evaluation.rollout import play
@@ -218,10 +217,14 @@ def test_a_normalising_champion_replays_its_training_fitness_with_its_saved_filt
     )
     setup = selected.setup_for(run.config, run.env)
     lockstep = open_lockstep(setup.info, 500, True)
+    cls = selected.algorithm_class(run.config)
+    asked = cls.population_size(run.config.algorithm, setup.representation.n_params)
     assert len(seen) > 1  # champions of several generations, the filter of each its own
     for generation, (arrays, fitness) in seen.items():
         actor = setup.representation.actor(setup.representation.from_champion(arrays))
-        seeds = training_episode_seeds(0, generation, 2)
+        seeds = starts.training_seeds(run.config, cls, generation, asked, centre=True)
+        if isinstance(seeds, np.ndarray):  # each its own start: ARS's champion, its centre, last
+            seeds = seeds[-1]
         played = play(actor, lockstep, seeds, obs_filter=ObsFilter.from_arrays(arrays, 4))
         assert float(played.returns[0].mean()) == fitness, generation
 

@@ -73,8 +73,16 @@ def test_history_is_identical_for_serial_and_1_2_3_workers(tmp_path, case):
         assert other == reference, f"{workers} workers differ from serial"
 
 
-def test_vector_env_and_sub_env_loop_give_the_same_run(tmp_path):
-    args = CASES["CartPole-v1"] + ["evaluation.backend=serial"]
+@pytest.mark.parametrize(
+    "case, extra",
+    [
+        ("CartPole-v1", []),
+        # outputs handed to the env unclipped: evolve's dynamics clamp the torque as gymnasium does
+        ("Pendulum-stochastic", ["policy.box_actions=raw", "ga.sigma=3.0"]),
+    ],
+)
+def test_vector_env_and_sub_env_loop_give_the_same_run(tmp_path, case, extra):
+    args = CASES[case] + extra + ["evaluation.backend=serial"]
     assert run(tmp_path, "vec", *args) == run(
         tmp_path, "loop", *args, "evaluation.vector_env=false"
     )

@@ -29,6 +29,7 @@ KINDS = {
     "categorical": ("Acrobot-v1", "ga", {"ga.pop_size": 6}),
     "tanh-box": ("Pendulum-v1", "ga", {"ga.pop_size": 6}),
     "clip-box": ("Pendulum-v1", "ga", {"ga.pop_size": 6, "policy.box_actions": "clip"}),
+    "raw-box": ("Pendulum-v1", "ga", {"ga.pop_size": 6, "policy.box_actions": "raw"}),
     "normalised": (
         "CartPole-v1",
         "ga",

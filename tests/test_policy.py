@@ -82,7 +82,7 @@ def test_box_head_stays_in_bounds():
 
 def test_clipping_box_head_acts_with_the_outputs_themselves():
     low, high = np.array([-2.0, 0.0]), np.array([2.0, 1.0])
-    clip, tanh = BoxHead(low, high, std=0.5, squash=False), BoxHead(low, high, std=0.5)
+    clip, tanh = BoxHead(low, high, std=0.5, actions="clip"), BoxHead(low, high, std=0.5)
     z = np.array([[[-50.0, 50.0], [0.25, 0.5], [1.5, -0.1]]], dtype=np.float32)
     before = z.copy()
     greedy = clip.greedy(z)
@@ -93,6 +93,19 @@ def test_clipping_box_head_acts_with_the_outputs_themselves():
     # the same Gaussian draw as the tanh head's, clipped instead of squashed
     u = np.arctanh((tanh.sample(z, 9, counters) - tanh.low) / tanh._range * 2 - 1)
     np.testing.assert_allclose(sampled, np.clip(u, low, high), atol=1e-4)
+
+
+def test_raw_box_head_hands_the_outputs_on_unclipped():
+    low, high = np.array([-2.0, 0.0]), np.array([2.0, 1.0])
+    raw, clip = BoxHead(low, high, std=0.5, actions="raw"), BoxHead(low, high, 0.5, "clip")
+    z = np.array([[[-50.0, 50.0], [0.25, 0.5]]], dtype=np.float32)
+    assert np.array_equal(raw.greedy(z), z) and raw.greedy(z).dtype == np.float32
+    counters = (np.zeros((1, 1)), np.arange(2)[None, :], np.zeros((1, 1), dtype=np.int64))
+    sampled = raw.sample(z, 9, counters)
+    assert np.array_equal(np.clip(sampled, low, high), clip.sample(z, 9, counters))
+    assert raw.describe()[0] == {"kind": "raw_box"}
+    with pytest.raises(ValueError, match="one of tanh, clip, raw"):
+        BoxHead(low, high, 0.5, "squash")
 
 
 def test_actor_sampling_depends_on_individual_ids_not_chunk_position():

@@ -73,8 +73,9 @@ class PolicySection:
     action_std: float = setting(0.1, low=0.0, doc="std of the noise of sampled Box actions")
     box_actions: str = setting(
         "tanh",
-        choices=("tanh", "clip"),
-        doc="Box actions: tanh of the outputs scaled to the bounds, or the outputs clipped to them",
+        choices=("tanh", "clip", "raw"),
+        doc="Box actions: tanh of the outputs scaled to the bounds, the outputs clipped to them, "
+        "or the outputs unclipped (the env clamps them, as MuJoCo does)",
     )
     normalize_obs: bool = setting(
         False, doc="standardise observations with running statistics of training rollouts"

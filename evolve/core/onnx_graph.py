@@ -73,6 +73,8 @@ def _action(g: _Graph, z: str, arrays: dict[str, np.ndarray], head: dict[str, An
     if head["kind"] == "categorical":
         index = g.node("ArgMax", [z], axis=1, keepdims=0)
         return g.node("Add", [index, g.constant("start", np.int64(head["start"]))])
+    if head["kind"] == "raw_box":
+        return z
     low, high = arrays["action_low"], arrays["action_high"]
     if head["kind"] == "clipped_box":
         return g.node("Min", [g.node("Max", [z, g.constant("low", low)]), g.constant("high", high)])

@@ -84,41 +84,52 @@ class CategoricalHead(ActionHead):
         return self.start + index.astype(np.int64)
 
 
-class BoxHead(ActionHead):
-    """Box(k,): k outputs squashed by tanh and scaled to the bounds, or clipped to them.
+#: `[policy] box_actions` -> the head's kind in a policy file.
+BOX_KINDS = {"tanh": "squashed_box", "clip": "clipped_box", "raw": "raw_box"}
 
-    With `squash=False` the outputs are the actions themselves, clipped (ARS's linear policies);
-    sampling adds Gaussian noise before the tanh or the clip.
+
+class BoxHead(ActionHead):
+    """Box(k,): k outputs squashed by tanh and scaled to the bounds, clipped to them, or as they are.
+
+    With `actions="clip"` the outputs are the actions themselves, clipped (ARS's linear
+    policies); with "raw" they are handed to the env unclipped, as the ARS reference code hands
+    M x to a MuJoCo env (which clamps its controls itself). Sampling adds Gaussian noise before
+    the tanh or the clip.
     """
 
-    def __init__(self, low: np.ndarray, high: np.ndarray, std: float, squash: bool = True) -> None:
+    def __init__(
+        self, low: np.ndarray, high: np.ndarray, std: float, actions: str = "tanh"
+    ) -> None:
+        if actions not in BOX_KINDS:
+            raise ValueError(f"box actions {actions!r}: one of {', '.join(BOX_KINDS)}")
         self.low = np.asarray(low, dtype=np.float32)
         self.high = np.asarray(high, dtype=np.float32)
         self.n_outputs = int(self.low.size)
         self.std = std
-        self.squash = squash
+        self.actions = actions
         self._range = self.high - self.low
 
     def _scale(self, z: np.ndarray) -> np.ndarray:
-        """Actions low + (tanh(z) + 1) / 2 * (high - low), or clip(z, low, high); float32."""
-        if not self.squash:
+        """Actions low + (tanh(z) + 1) / 2 * (high - low), clip(z, low, high) or z; float32."""
+        if self.actions == "clip":
             return heads.clipped_box(z, self.low, self.high)
+        if self.actions == "raw":
+            return heads.raw_box(z)
         return heads.squashed_box(z, self.low, self._range)
 
     def greedy(self, z: np.ndarray) -> np.ndarray:
-        """tanh(z) scaled from [-1, 1] to [low, high], or z clipped to them."""
+        """tanh(z) scaled from [-1, 1] to [low, high], z clipped to them, or z."""
         return self._scale(z)
 
     def sample(self, z: np.ndarray, key: int, counters: tuple[np.ndarray, ...]) -> np.ndarray:
-        """tanh(z + std * N(0, 1)) scaled to the bounds, or z + std * N(0, 1) clipped."""
+        """tanh(z + std * N(0, 1)) scaled to the bounds, z + std * N(0, 1) clipped, or not."""
         dims = np.arange(self.n_outputs).reshape((1,) * z[..., 0].ndim + (-1,))
         eps = noise.normal(key, *(c[..., None] for c in counters), dims)
         return self._scale((z + self.std * eps).astype(np.float32))
 
     def describe(self) -> Description:
-        """A tanh-squashed or clipped box head, with its float32 bounds."""
-        kind = "squashed_box" if self.squash else "clipped_box"
-        return {"kind": kind}, {"action_low": self.low, "action_high": self.high}
+        """A tanh-squashed, clipped or raw box head, with its float32 bounds."""
+        return {"kind": BOX_KINDS[self.actions]}, {"action_low": self.low, "action_high": self.high}
 
 
 def for_space(
@@ -126,11 +137,11 @@ def for_space(
 ) -> ActionHead:
     """The head matching an action space (`Discrete` or a bounded flat `Box`).
 
-    `box_actions` is `[policy] box_actions`: `tanh` or `clip`.
+    `box_actions` is `[policy] box_actions`: `tanh`, `clip` or `raw`.
     """
     if isinstance(space, gym.spaces.Discrete):
         n, start = int(space.n), int(space.start)
         return BinaryHead(start) if n == 2 else CategoricalHead(n, start)
     if not isinstance(space, gym.spaces.Box):
         raise ValueError(f"no action head for {space}")
-    return BoxHead(space.low, space.high, action_std, squash=box_actions == "tanh")
+    return BoxHead(space.low, space.high, action_std, box_actions)

@@ -1,9 +1,10 @@
 """Greedy actions of network outputs `z` (..., n_outputs): the heads of evolve's policies.
 
 MLP heads: `binary` at threshold 0 (one unit, sigmoid(z) >= 0.5 picks the first action),
-`categorical` (the arg-max), `squashed_box` (tanh scaled to the bounds, float32) and
-`clipped_box` (the outputs clipped to the bounds). NEAT heads, on activated float64 outputs:
-`binary` at threshold 0.5, `categorical`, and `unit_box` (clipped to [-1, 1], then scaled).
+`categorical` (the arg-max), `squashed_box` (tanh scaled to the bounds, float32),
+`clipped_box` (the outputs clipped to the bounds) and `raw_box` (the outputs themselves). NEAT
+heads, on activated float64 outputs: `binary` at threshold 0.5, `categorical`, and `unit_box`
+(clipped to [-1, 1], then scaled).
 """
 
 import numpy as np
@@ -36,6 +37,11 @@ def squashed_box(z: np.ndarray, low: np.ndarray, span: np.ndarray) -> np.ndarray
 def clipped_box(z: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
     """`clip(z, low, high)` as float32 (ARS's linear policies act with their outputs)."""
     return np.clip(z, low, high).astype(np.float32, copy=False)
+
+
+def raw_box(z: np.ndarray) -> np.ndarray:
+    """`z` itself as float32, unclipped (the ARS reference code's actions: the env clamps them)."""
+    return z.astype(np.float32, copy=False)
 
 
 def unit_box(z: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:

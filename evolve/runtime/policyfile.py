@@ -23,8 +23,8 @@ Its member `meta` holds UTF-8 JSON as uint8 bytes:
   [...]}` with a compiled genome's arrays (`evolve.runtime.neat.FIELDS`), whose activation and
   aggregation codes index the two name lists;
 - `head`: `{"kind": "binary", "start": S, "threshold": T}`, `{"kind": "categorical", "start":
-  S, "n": N}`, or `{"kind": K}` for K in `squashed_box`, `clipped_box`, `unit_box`, with arrays
-  `action_low` and `action_high` (see `evolve.runtime.heads`);
+  S, "n": N}`, or `{"kind": K}` for K in `squashed_box`, `clipped_box`, `raw_box`, `unit_box`,
+  with arrays `action_low` and `action_high` (see `evolve.runtime.heads`);
 - `champion`: where it came from (run, algorithm, generation, fitness, held-out return).
 
 Anything else, or anything of another shape, dtype or value, is refused by `PolicyFileError`,
@@ -209,7 +209,12 @@ def _head(
         if kind == "binary":
             return lambda z: heads.binary(z, start, threshold)
         return lambda z: heads.categorical(z, start)
-    dtype = {"squashed_box": np.float32, "clipped_box": np.float32, "unit_box": np.float64}
+    dtype = {
+        "squashed_box": np.float32,
+        "clipped_box": np.float32,
+        "raw_box": np.float32,
+        "unit_box": np.float64,
+    }
     if kind not in dtype:
         raise reader.fail(f"head.kind = {kind!r}: unknown")
     low, high = (
@@ -220,6 +225,8 @@ def _head(
     if kind == "squashed_box":
         span = high - low
         return lambda z: heads.squashed_box(z, low, span)
+    if kind == "raw_box":
+        return heads.raw_box
     box = heads.clipped_box if kind == "clipped_box" else heads.unit_box
     return lambda z: box(z, low, high)
 

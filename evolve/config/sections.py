@@ -41,6 +41,12 @@ class RunSection:
     eval_block: int = setting(
         0, low=0, doc="held-out episodes per block, blocks shared by the workers (0: one block)"
     )
+    champion: str = setting(
+        "best",
+        choices=("best", "latest"),
+        doc="the champion: the best contender by training fitness so far, or the latest "
+        "generation's (a policy gradient's is always its latest)",
+    )
     checkpoint_every: int = setting(5, low=1, doc="write a checkpoint every N generations")
     keep_checkpoints: int = setting(3, low=1, doc="how many of the newest checkpoints to keep")
 
@@ -103,6 +109,11 @@ class EvaluationSection:
         choices=STARTS,
         doc="which candidates share episode starts: all, each mirrored pair, or none "
         "(default: the algorithm's)",
+    )
+    count_center: bool = setting(
+        True,
+        doc="count the centre's training episodes in env_steps and evaluations "
+        "(false: uncounted, as held-out episodes are)",
     )
     reward_shift: float = setting(
         0.0, doc="subtracted from each reward the algorithm learns from (history: the env's own)"

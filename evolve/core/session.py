@@ -8,8 +8,10 @@ files, the champion file, checkpoints and the reporters.
 The champion is the best contender by training fitness so far (a tie goes to the newer), where
 the contenders are the asked candidates, or the algorithm's `center()` when it has one (the
 distribution mean of an evolution strategy, evaluated beside the candidates: on their episodes,
-or on its own start, `evolve.core.starts`);
-for an algorithm whose one candidate is its current policy (`Needs.current_policy`), the latest one.
+or on its own start, `evolve.core.starts`; its episodes counted in the env steps unless
+`evaluation.count_center = false`); the latest generation's best contender with
+`run.champion = "latest"`, and for an algorithm whose one candidate is its current policy
+(`Needs.current_policy`).
 It is saved with the observation filter it was evaluated with.
 """
 
@@ -291,7 +293,7 @@ class Session:
         contenders = fitness[offset:]
         best = int(ranking(contenders)[0])
         p = self.progress
-        keeps_best = not self.algorithm.needs.current_policy
+        keeps_best = self.config.run.champion == "best" and not self.algorithm.needs.current_policy
         if np.isnan(contenders[best]) or (contenders[best] < p.champion_fitness and keeps_best):
             return None
         p.champion = self.representation.champion_arrays(batch, offset + best)
@@ -350,8 +352,9 @@ class Session:
         algo.tell(training.fitness if learned is None else learned, training)
         if p.obs_stats is not None and training.obs_moments is not None:
             p.obs_stats.add(training.obs_moments)
-        steps_before, p.env_steps = p.env_steps, p.env_steps + result.env_steps
-        p.evaluations += len(batch)
+        counted = result if self.config.evaluation.count_center else training
+        steps_before, p.env_steps = p.env_steps, p.env_steps + counted.env_steps
+        p.evaluations += len(counted.fitness)
         new_champion = self._update_champion(
             generation, batch, 0 if asked == len(batch) else asked, result.fitness, obs_filter
         )

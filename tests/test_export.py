@@ -45,6 +45,17 @@ KINDS = {
             "policy.box_actions": "clip",
         },
     ),
+    "paper-ars": (  # no biases, the outputs unclipped: the reference code's M x
+        "Pendulum-v1",
+        "ars",
+        {
+            "ars.directions": 2,
+            "ars.top_directions": 2,
+            "policy.normalize_obs": True,
+            "policy.box_actions": "raw",
+            "policy.bias": False,
+        },
+    ),
     "float64-normalised": (
         "fake_envs:Offset-v0",
         "ga",

@@ -36,6 +36,21 @@ def test_forward_matches_layer_by_layer_reference(activation):
             )
 
 
+def test_a_layout_without_biases_plays_zero_biases():
+    with_bias = MLPLayout((4, 6, 3), "tanh", CategoricalHead(3))
+    without = MLPLayout((4, 6, 3), "tanh", CategoricalHead(3), bias=False)
+    assert without.n_params == 4 * 6 + 6 * 3 and with_bias.n_params == without.n_params + 6 + 3
+    rng = np.random.default_rng(0)
+    weights = rng.normal(size=(2, without.n_params)).astype(np.float32)
+    w1, w2 = weights[:, :24], weights[:, 24:]
+    zeros = np.zeros((2, 6), np.float32), np.zeros((2, 3), np.float32)
+    padded = np.concatenate([w1, zeros[0], w2, zeros[1]], axis=1)
+    obs = rng.normal(size=(2, 5, 4)).astype(np.float32)
+    out = without.outputs(without.unflatten(weights), obs)
+    assert np.array_equal(out, with_bias.outputs(with_bias.unflatten(padded), obs))
+    assert all(not b.any() for _, b in without.unflatten(weights))
+
+
 def test_rows_do_not_depend_on_what_else_is_stacked():
     layout = MLPLayout((8, 32, 32, 4), "tanh", CategoricalHead(4))
     rng = np.random.default_rng(1)

@@ -78,12 +78,13 @@ def test_normalisation_of_identical_returns_is_zero():
 # --- forward --------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("bias", [True, False], ids=["bias", "no-bias"])
 @pytest.mark.parametrize("hidden", HIDDEN)
 @pytest.mark.parametrize("activation", ACTIVATIONS)
 @pytest.mark.parametrize("head_name", HEADS)
-def test_forward_equals_mlp_layout_outputs(head_name, activation, hidden):
+def test_forward_equals_mlp_layout_outputs(head_name, activation, hidden, bias):
     head = make_head(head_name)
-    layout = MLPLayout((OBS_DIM, *hidden, head.n_outputs), activation, head)
+    layout = MLPLayout((OBS_DIM, *hidden, head.n_outputs), activation, head, bias)
     rng = np.random.default_rng(1)
     params = rng.normal(size=layout.n_params).astype(np.float32)
     obs = rng.normal(size=(7, OBS_DIM)).astype(np.float32)
@@ -150,12 +151,13 @@ def away_from_kinks(layout, params, obs, margin=1e-3):
     return keep
 
 
+@pytest.mark.parametrize("bias", [True, False], ids=["bias", "no-bias"])
 @pytest.mark.parametrize("hidden", HIDDEN)
 @pytest.mark.parametrize("activation", ACTIVATIONS)
 @pytest.mark.parametrize("head_name", HEADS)
-def test_gradient_matches_central_differences(head_name, activation, hidden):
+def test_gradient_matches_central_differences(head_name, activation, hidden, bias):
     head = make_head(head_name)
-    layout = MLPLayout((OBS_DIM, *hidden, head.n_outputs), activation, head)
+    layout = MLPLayout((OBS_DIM, *hidden, head.n_outputs), activation, head, bias)
     seed = [HEADS.index(head_name), ACTIVATIONS.index(activation), HIDDEN.index(hidden)]
     rng = np.random.default_rng(seed)
     params = rng.normal(scale=0.8, size=layout.n_params)

@@ -75,6 +75,7 @@ class PolicySection:
 
     hidden: tuple[int, ...] = setting([16], low=1, doc="hidden layer sizes ([]: a linear policy)")
     activation: str = setting("tanh", choices=("tanh", "elu", "relu"), doc="hidden activation")
+    bias: bool = setting(True, doc="each layer adds a bias (false: weights only, as ARS's M x)")
     stochastic: bool = setting(False, doc="sample actions instead of taking the most likely")
     action_std: float = setting(0.1, low=0.0, doc="std of the noise of sampled Box actions")
     box_actions: str = setting(

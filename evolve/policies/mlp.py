@@ -1,11 +1,13 @@
 """The MLP policy: a flat float32 parameter vector <-> layers, and a batched forward pass.
 
 A population is a `(P, D)` array, one flat vector per individual. Each layer's weights are stored
-row-major `(inputs, outputs)` followed by its biases. A forward pass takes observations shaped
-`(P, E, obs_dim)` (E episodes per individual) and runs one stacked `numpy.matmul` per layer: each
-individual's `(E, inputs) @ (inputs, outputs)` product has the same shape whatever the chunk it is
-evaluated in, which keeps results bit-identical across worker counts (BLAS results can change with
-the shape of a product, never with the number of products stacked).
+row-major `(inputs, outputs)` followed by its biases, if it has them (`bias`: a layout without
+them, as ARS's linear M x, plays zero biases, and a policy file holds them as zeros). A forward
+pass takes observations shaped `(P, E, obs_dim)` (E episodes per individual) and runs one stacked
+`numpy.matmul` per layer: each individual's `(E, inputs) @ (inputs, outputs)` product has the
+same shape whatever the chunk it is evaluated in, which keeps results bit-identical across
+worker counts (BLAS results can change with the shape of a product, never with the number of
+products stacked).
 """
 
 from dataclasses import dataclass
@@ -20,17 +22,40 @@ __all__ = ["ACTIVATIONS", "MLPActor", "MLPLayout"]
 
 
 @dataclass(frozen=True)
+class Piece:
+    """Where one layer lies in the flat vector: its weights `[weights, biases)`, biases after."""
+
+    inputs: int
+    outputs: int
+    weights: int  # offset of its (inputs x outputs) weights
+    biases: int | None  # offset of its outputs biases; None without biases
+
+
+@dataclass(frozen=True)
 class MLPLayout:
-    """Layer sizes `(obs_dim, hidden..., n_outputs)`, activation and action head of an MLP policy."""
+    """Layer sizes `(obs_dim, hidden..., n_outputs)`, activation and action head of an MLP policy.
+
+    `bias`: whether each layer has biases in the flat vector (without, it plays zero biases).
+    """
 
     sizes: tuple[int, ...]
     activation: str
     head: ActionHead
+    bias: bool = True
+
+    def pieces(self) -> list[Piece]:
+        """Each layer's place in the flat vector, in order (the one order every user reads)."""
+        pieces, offset = [], 0
+        for i, o in zip(self.sizes[:-1], self.sizes[1:], strict=True):
+            biases = offset + i * o if self.bias else None
+            pieces.append(Piece(i, o, offset, biases))
+            offset += i * o + (o if self.bias else 0)
+        return pieces
 
     @property
     def n_params(self) -> int:
         """Length of the flat parameter vector."""
-        return sum(i * o + o for i, o in zip(self.sizes[:-1], self.sizes[1:], strict=True))
+        return sum(p.inputs * p.outputs + (p.outputs if self.bias else 0) for p in self.pieces())
 
     def unflatten(self, params: np.ndarray) -> list[Layer]:
         """Split `(P, D)` flat vectors into contiguous `(P, in, out)` weights and `(P, 1, out)` biases."""
@@ -38,12 +63,14 @@ class MLPLayout:
         if params.ndim != 2 or params.shape[1] != self.n_params:
             raise ValueError(f"expected parameters shaped (P, {self.n_params}), got {params.shape}")
         layers = []
-        offset = 0
-        for i, o in zip(self.sizes[:-1], self.sizes[1:], strict=True):
-            w = params[:, offset : offset + i * o].reshape(-1, i, o)
-            offset += i * o
-            b = params[:, offset : offset + o].reshape(-1, 1, o)
-            offset += o
+        for p in self.pieces():
+            w = params[:, p.weights : p.weights + p.inputs * p.outputs].reshape(
+                -1, p.inputs, p.outputs
+            )
+            if p.biases is None:
+                b = np.zeros((len(params), 1, p.outputs), dtype=np.float32)
+            else:
+                b = params[:, p.biases : p.biases + p.outputs].reshape(-1, 1, p.outputs)
             layers.append((np.ascontiguousarray(w), np.ascontiguousarray(b)))
         return layers
 

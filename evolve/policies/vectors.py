@@ -31,7 +31,7 @@ class ParameterVectors:
         """The MLP of `[policy]` between the env's observation and its action head."""
         head = heads.for_space(info.action_space, policy.action_std, policy.box_actions)
         sizes = (info.obs_dim, *policy.hidden, head.n_outputs)
-        return cls(MLPLayout(sizes, policy.activation, head))
+        return cls(MLPLayout(sizes, policy.activation, head, policy.bias))
 
     @property
     def n_params(self) -> int:

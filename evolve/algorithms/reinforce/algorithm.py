@@ -41,9 +41,10 @@ class ReinforceSettings:
 def glorot_uniform(layout: MLPLayout, rng: np.random.Generator) -> np.ndarray:
     """Keras' default Dense initialisation: U(+-sqrt(6 / (fan_in + fan_out))) weights, zero biases."""
     parts = []
-    for n_in, n_out in zip(layout.sizes[:-1], layout.sizes[1:], strict=True):
-        limit = np.sqrt(6.0 / (n_in + n_out))
-        parts += [rng.uniform(-limit, limit, n_in * n_out), np.zeros(n_out)]
+    for p in layout.pieces():
+        limit = np.sqrt(6.0 / (p.inputs + p.outputs))
+        parts += [rng.uniform(-limit, limit, p.inputs * p.outputs)]
+        parts += [np.zeros(p.outputs)] if p.biases is not None else []
     return np.concatenate(parts)
 
 

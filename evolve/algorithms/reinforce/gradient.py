@@ -103,12 +103,9 @@ def layers(layout: MLPLayout, params: np.ndarray) -> list[Layer64]:
     if params.shape != (layout.n_params,):
         raise ValueError(f"expected parameters shaped ({layout.n_params},), got {params.shape}")
     result = []
-    offset = 0
-    for n_in, n_out in zip(layout.sizes[:-1], layout.sizes[1:], strict=True):
-        w = params[offset : offset + n_in * n_out].reshape(n_in, n_out)
-        offset += n_in * n_out
-        b = params[offset : offset + n_out]
-        offset += n_out
+    for p in layout.pieces():
+        w = params[p.weights : p.weights + p.inputs * p.outputs].reshape(p.inputs, p.outputs)
+        b = np.zeros(p.outputs) if p.biases is None else params[p.biases : p.biases + p.outputs]
         result.append((w, b))
     return result
 
@@ -264,7 +261,8 @@ def log_prob_gradient(
     grads: list[np.ndarray] = []
     for k in reversed(range(len(net))):
         w, _ = net[k]
-        grads[:0] = [(run.inputs[k].T @ delta).ravel(), delta.sum(axis=0)]
+        bias = [delta.sum(axis=0)] if layout.bias else []
+        grads[:0] = [(run.inputs[k].T @ delta).ravel(), *bias]
         if k > 0:
             delta = (delta @ w.T) * _activation_derivative(layout.activation, run.pre[k - 1])
     return np.concatenate(grads)

@@ -30,6 +30,9 @@ the slowest in the medians):
   start (the centre on another), the two of a pair on the same one.
 - `evolve-common`: evolve with `evaluation.starts = "shared"`: every candidate of a generation
   starts from the same states (common random numbers).
+- `evolve-reference`: evolve with the reference code's choices where evolve's differ (no bias,
+  unclipped actions, the centre's episodes uncounted, the latest centre the champion:
+  `REFERENCE_CHOICES`), but for its float32 policy.
 - `plain`: the plain ARS, each episode on its own start (the reference code's way).
 - `plain-common`: the plain ARS with all of an iteration's episodes on one start.
 - `plain-evolve`: the plain ARS, its own starts, with the other choices evolve makes: biases, a
@@ -50,6 +53,15 @@ from support.measure import load, machine, table
 
 import evolve
 
+#: The settings that make evolve's ARS the reference code's choices (docs/algorithms.md), but for
+#: its float32 policy.
+REFERENCE_CHOICES = {
+    "policy.bias": False,
+    "policy.box_actions": "raw",
+    "evaluation.count_center": False,
+    "run.champion": "latest",
+}
+
 
 def evolve_run(
     preset: str,
@@ -57,14 +69,14 @@ def evolve_run(
     workers: int,
     smoke: dict[str, Any],
     keep: str | None = None,
-    starts: str | None = None,
+    changes: dict[str, Any] | None = None,
 ) -> plain_ars.Result:
     """evolve's run of the preset (kept in `keep`), summed up as the plain ARS sums up its own.
 
-    `starts`: its `evaluation.starts` (default: the preset's algorithm's).
+    `changes`: settings of the arm, over the preset's.
     """
     overrides = {
-        **({} if starts is None else {"evaluation.starts": starts}),
+        **(changes or {}),
         "run.seed": seed,
         "run.eval_every": 1,
         "run.eval_block": 5,
@@ -123,8 +135,9 @@ def runners(keep: str | None) -> dict[str, Runner]:
     """The arms `--arms` chooses from, by name."""
     return {
         "evolve": partial(evolve_run, keep=keep),
-        "evolve-pairs": partial(evolve_run, keep=keep, starts="pairs"),
-        "evolve-common": partial(evolve_run, keep=keep, starts="shared"),
+        "evolve-pairs": partial(evolve_run, keep=keep, changes={"evaluation.starts": "pairs"}),
+        "evolve-common": partial(evolve_run, keep=keep, changes={"evaluation.starts": "shared"}),
+        "evolve-reference": partial(evolve_run, keep=keep, changes=REFERENCE_CHOICES),
         "plain": plain_run,
         "plain-common": partial(plain_run, starts="common"),
         "plain-evolve": partial(plain_run, evolve_choices=True),

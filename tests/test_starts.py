@@ -36,7 +36,16 @@ def inputs(overrides, generation=3):
 
 @pytest.mark.parametrize(
     "name, expected",
-    [("ars", "own"), ("openai-es", "own"), ("pgpe", "own"), ("ga", "shared")],
+    [
+        ("ars", "own"),
+        ("openai-es", "own"),
+        ("pgpe", "own"),
+        ("cma-es", "own"),
+        ("ga", "shared"),
+        ("neat", "shared"),
+        ("random", "shared"),
+        ("reinforce", "shared"),
+    ],
 )
 def test_the_default_is_the_algorithms_and_a_source_overrides_it(name, expected):
     assert ALGORITHMS[name].starts == expected

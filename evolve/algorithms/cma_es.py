@@ -27,6 +27,12 @@ ranks nothing (all failed, or all equal, as when every candidate reaches an env'
 teaches nothing: the distribution is kept and a new one is sampled. Learning from such ties would
 select at random, a random walk in which C slowly degenerates (pycma stops on flat fitness).
 
+Episode starts: each candidate its own (`starts = "own"`, `evolve.core.starts`), the setting that
+measured best: 10 seeds each of the `cartpole` and `acrobot` presets needed a median 172,601 and
+145,378 training env steps to solve with it, 268,019 and 195,959 with shared starts
+(docs/determinism.md gives the command, the worst seeds, and Pendulum-v1, where neither did
+well).
+
 [1] N. Hansen, "The CMA Evolution Strategy: A Tutorial", arXiv:1604.00772, 2016.
 [2] R. Ros and N. Hansen, "A Simple Modification in CMA-ES Achieving Linear Time and Space
     Complexity", Parallel Problem Solving from Nature (PPSN X), 2008.
@@ -34,7 +40,7 @@ select at random, a random walk in which C slowly degenerates (pycma stops on fl
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -213,6 +219,7 @@ class CMAES(Algorithm[CMAESSettings]):
 
     name = "cma-es"
     Settings = CMAESSettings
+    starts: ClassVar[str] = "own"  # measured (see the module's docstring)
 
     @classmethod
     def population_size(cls, settings: CMAESSettings, n_params: int) -> int:

@@ -30,9 +30,9 @@ the slowest in the medians):
   start (the centre on another), the two of a pair on the same one.
 - `evolve-common`: evolve with `evaluation.starts = "shared"`: every candidate of a generation
   starts from the same states (common random numbers).
-- `evolve-reference`: evolve with the reference code's choices where evolve's differ (no bias,
-  unclipped actions, the centre's episodes uncounted, the latest centre the champion:
-  `REFERENCE_CHOICES`), but for its float32 policy.
+- `evolve-reference`: evolve with the reference code's choices where evolve's differ (a float64
+  policy without biases, unclipped actions, the centre's episodes uncounted, the latest centre
+  the champion: `REFERENCE_CHOICES`).
 - `plain`: the plain ARS, each episode on its own start (the reference code's way).
 - `plain-common`: the plain ARS with all of an iteration's episodes on one start.
 - `plain-evolve`: the plain ARS, its own starts, with the other choices evolve makes: biases, a
@@ -53,9 +53,9 @@ from support.measure import load, machine, table
 
 import evolve
 
-#: The settings that make evolve's ARS the reference code's choices (docs/algorithms.md), but for
-#: its float32 policy.
+#: The settings that make evolve's ARS the reference code's choices (docs/algorithms.md).
 REFERENCE_CHOICES = {
+    "policy.precision": "float64",
     "policy.bias": False,
     "policy.box_actions": "raw",
     "evaluation.count_center": False,

@@ -45,7 +45,7 @@ KINDS = {
             "policy.box_actions": "clip",
         },
     ),
-    "paper-ars": (  # no biases, the outputs unclipped: the reference code's M x
+    "paper-ars": (  # no biases, the outputs unclipped, float64: the reference code's M x
         "Pendulum-v1",
         "ars",
         {
@@ -54,6 +54,7 @@ KINDS = {
             "policy.normalize_obs": True,
             "policy.box_actions": "raw",
             "policy.bias": False,
+            "policy.precision": "float64",
         },
     ),
     "float64-normalised": (
@@ -217,7 +218,7 @@ BAD = {
     "a huge declared shape": "declares arrays too large to load",
     "empty": "not a policy file, or a truncated one",
     "a weight of another shape": "array weight_0 is float32 shaped (3, 16), expected float32 "
-    "shaped (4, 16)",
+    "or float64 shaped (4, 16)",
     "a weight of another dtype": "array bias_1 is float64 shaped (1,), expected float32",
     "a NaN weight": "array weight_1 holds nan: must be finite",
     "format version 2": "policy file format version 2; this evolve reads version 1",
@@ -339,7 +340,10 @@ def test_the_deploying_pages_example_runs(exported, tmp_path, monkeypatch, capsy
     assert printed[1].startswith("return ")
 
 
-@pytest.mark.parametrize("kind", [k for k in KINDS if not k.startswith("neat")])
+FLOAT32_MLPS = [k for k in KINDS if not k.startswith("neat") and k != "paper-ars"]
+
+
+@pytest.mark.parametrize("kind", FLOAT32_MLPS)
 def test_an_mlp_exports_to_onnx_with_the_same_actions(exported, tmp_path, kind):
     onnx = pytest.importorskip("onnx")
     from onnx.reference import ReferenceEvaluator
@@ -363,6 +367,15 @@ def test_a_neat_network_exports_to_npz_only(exported, tmp_path):
     pytest.importorskip("onnx")
     with pytest.raises(evolve.UsageError, match="a neat network exports to .npz only"):
         evolve.export(exported["neat"][0], tmp_path / "policy.onnx")
+
+
+def test_a_float64_mlp_exports_to_npz_only_with_float64_weights(exported, tmp_path):
+    run_dir, path = exported["paper-ars"]
+    with np.load(path, allow_pickle=False) as arrays:
+        assert arrays["weight_0"].dtype == np.float64 and not arrays["bias_0"].any()
+    pytest.importorskip("onnx")
+    with pytest.raises(evolve.UsageError, match="a float64 MLP exports to .npz only"):
+        evolve.export(run_dir, tmp_path / "policy.onnx")
 
 
 def test_a_policy_files_env_module_is_imported_only_when_named(exported, tmp_path):

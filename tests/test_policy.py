@@ -51,6 +51,19 @@ def test_a_layout_without_biases_plays_zero_biases():
     assert all(not b.any() for _, b in without.unflatten(weights))
 
 
+def test_a_float64_layout_computes_in_float64():
+    layout = MLPLayout((4, 6, 3), "tanh", CategoricalHead(3), precision="float64")
+    rng = np.random.default_rng(1)
+    params = rng.normal(size=(2, layout.n_params))
+    obs = rng.normal(size=(2, 5, 4))
+    layers = layout.unflatten(params)
+    assert all(w.dtype == b.dtype == np.float64 for w, b in layers)
+    out = layout.outputs(layers, obs)
+    (w1, b1), (w2, b2) = layers
+    expected = np.tanh(obs @ w1 + b1) @ w2 + b2
+    assert out.dtype == np.float64 and np.allclose(out, expected, rtol=1e-12, atol=1e-12)
+
+
 def test_rows_do_not_depend_on_what_else_is_stacked():
     layout = MLPLayout((8, 32, 32, 4), "tanh", CategoricalHead(4))
     rng = np.random.default_rng(1)

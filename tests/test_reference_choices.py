@@ -6,7 +6,7 @@
 
 import numpy as np
 import pytest
-from helpers import TINY
+from helpers import TINY, history
 
 import evolve
 from evolve.core import store
@@ -51,8 +51,29 @@ def test_an_uncounted_centre_leaves_learning_as_it_was_and_counts_the_candidates
     assert (np.diff(uncounted["env_steps"]) < np.diff(counted["env_steps"])).all()
 
 
-@pytest.mark.parametrize("key", ["run.champion", "evaluation.count_center"])
+def test_a_float64_policy_asks_float64_candidates_and_resumes_exactly(tmp_path):
+    f64 = {**ARS, "policy.precision": "float64", "run.checkpoint_every": 2}
+    straight = evolve.run(evolve.make_config(None, f64), name="straight", directory=tmp_path)
+    half = evolve.make_config(None, {**f64, "run.generations": 4})
+    split = evolve.run(half, name="split", directory=tmp_path)
+    evolve.resume(split.path, generations=8)
+    assert history(split.path) == history(straight.path)
+    params = store.load_champion(straight.path)[0]["params"]
+    run(tmp_path, "float32")
+    rounded = store.load_champion(tmp_path / "float32")[0]["params"]
+    assert params.dtype == np.float64 and rounded.dtype == np.float32
+    assert not np.array_equal(params, rounded.astype(np.float64))  # not float32 values
+
+
+DEFAULTS = {
+    "run.champion": "best",
+    "evaluation.count_center": True,
+    "policy.bias": True,
+    "policy.precision": "float32",
+}
+
+
+@pytest.mark.parametrize("key", sorted(DEFAULTS))
 def test_the_defaults_are_the_runs_of_before(key):
     section, name = key.split(".")
-    default = getattr(evolve.make_config(None, ARS).section(section), name)
-    assert default == {"run.champion": "best", "evaluation.count_center": True}[key]
+    assert getattr(evolve.make_config(None, ARS).section(section), name) == DEFAULTS[key]

@@ -25,8 +25,8 @@ if TYPE_CHECKING:
     from evolve.policies.vectors import ParameterVectors
 
 
-def mirrored(theta: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """The float32 candidates `(2k, n)`: theta + offsets[i] at row 2i, theta - offsets[i] at 2i + 1.
+def mirrored(theta: np.ndarray, offsets: np.ndarray, dtype: Any = np.float32) -> np.ndarray:
+    """Candidates `(2k, n)` of `dtype`: theta + offsets[i] at row 2i, theta - offsets[i] at 2i + 1.
 
     The sums are done in float64 and cast once, on storing.
 
@@ -34,7 +34,7 @@ def mirrored(theta: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     [[1.5, 1.75], [0.5, 2.25]]
     """
     k, n = offsets.shape
-    out = np.empty((2 * k, n), dtype=np.float32)
+    out = np.empty((2 * k, n), dtype=dtype)
     np.add(theta, offsets, out=out[0::2], casting="same_kind")
     np.subtract(theta, offsets, out=out[1::2], casting="same_kind")
     return out
@@ -73,7 +73,7 @@ class AntitheticSearch(Algorithm[S]):
         self, settings: S, representation: "ParameterVectors", rng: np.random.Generator
     ) -> None:
         super().__init__(settings, representation, rng)
-        self.n_params = int(representation.n_params)
+        self.n_params, self.dtype = int(representation.n_params), representation.dtype
         self._eps: np.ndarray | None = None
         self._candidates: np.ndarray | None = None
 
@@ -86,16 +86,16 @@ class AntitheticSearch(Algorithm[S]):
         """Update from the pairs' fitness `(2k,)` (pair i at 2i, 2i + 1) and their `eps` `(k, n)`."""
 
     def ask(self) -> np.ndarray:
-        """The `(2k, n)` float32 mirrored candidates; the same array until `tell`."""
+        """The `(2k, n)` mirrored candidates (float32, or 64); the same array until `tell`."""
         if self._candidates is None:
             if self._eps is None:
                 self._eps = self.rng.standard_normal((self.pairs, self.n_params))
-            self._candidates = mirrored(self.theta, self.scale() * self._eps)
+            self._candidates = mirrored(self.theta, self.scale() * self._eps, self.dtype)
         return self._candidates
 
     def center(self) -> np.ndarray:
-        """The current centre theta, `(1, n)` float32: the candidate this algorithm stands behind."""
-        return self.theta.astype(np.float32)[None]
+        """The current centre theta, `(1, n)`: the candidate this algorithm stands behind."""
+        return self.theta.astype(self.dtype)[None]
 
     def tell(self, fitness: np.ndarray, evaluation: "Evaluation | None" = None) -> None:
         """Learn from the fitness of `ask`'s candidates (NaN: failed), unless all of them failed.

@@ -238,7 +238,7 @@ class CMAES(Algorithm[CMAESSettings]):
         self, settings: CMAESSettings, representation: "ParameterVectors", rng: np.random.Generator
     ) -> None:
         super().__init__(settings, representation, rng)
-        n = representation.n_params
+        n, self.dtype = representation.n_params, representation.dtype
         self.full = settings.covariance == "full" or (
             settings.covariance == "auto" and n <= FULL_MAX_PARAMS
         )
@@ -262,8 +262,8 @@ class CMAES(Algorithm[CMAESSettings]):
         self._place()
 
     def _place(self) -> None:
-        """The candidates m + sigma y_k, cast once to the float32 that policies use."""
-        self.candidates = (self.mean + self.sigma * self.steps).astype(np.float32)
+        """The candidates m + sigma y_k, cast once to the dtype policies use (float32, or 64)."""
+        self.candidates = (self.mean + self.sigma * self.steps).astype(self.dtype)
 
     def ask(self) -> np.ndarray:
         """The generation's candidates `(lambda, n)`, the same array until `tell`."""
@@ -271,7 +271,7 @@ class CMAES(Algorithm[CMAESSettings]):
 
     def center(self) -> np.ndarray:
         """The distribution mean `(1, n)`: the candidate CMA-ES stands behind."""
-        return self.mean.astype(np.float32)[None, :]
+        return self.mean.astype(self.dtype)[None, :]
 
     def tell(self, fitness: np.ndarray, evaluation: object = None) -> None:
         """Update mean, paths, sigma and C from the ranking (if there is one); sample anew."""

@@ -60,9 +60,9 @@ class GeneticAlgorithm(Algorithm[GASettings]):
         self, settings: GASettings, representation: ParameterVectors, rng: np.random.Generator
     ) -> None:
         super().__init__(settings, representation, rng)
-        self.n_params = representation.n_params
+        self.n_params, self.dtype = representation.n_params, representation.dtype
         shape = (settings.pop_size, self.n_params)
-        self.population = (settings.init_std * rng.standard_normal(shape)).astype(np.float32)
+        self.population = (settings.init_std * rng.standard_normal(shape)).astype(self.dtype)
 
     def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """The population and the RNG state."""
@@ -74,7 +74,7 @@ class GeneticAlgorithm(Algorithm[GASettings]):
         super().restore(arrays, meta)
         shape = self.population.shape
         population = invariants.real_array("population", arrays["population"], shape)
-        self.population = population.astype(np.float32)
+        self.population = population.astype(self.dtype)
 
     def ask(self) -> np.ndarray:
         """The current population."""
@@ -104,5 +104,5 @@ class GeneticAlgorithm(Algorithm[GASettings]):
             genes = self.rng.random((n_children, self.n_params)) < 0.5
             children = np.where(crossed[:, None] & genes, mates, children)
         noise = self.rng.standard_normal((n_children, self.n_params))
-        children = (children + s.sigma * noise).astype(np.float32)
+        children = (children + s.sigma * noise).astype(self.dtype)
         self.population = np.concatenate([self.population[order[: s.elite]], children])

@@ -32,12 +32,12 @@ class RandomSearch(Algorithm[RandomSettings]):
         self, settings: RandomSettings, representation: ParameterVectors, rng: np.random.Generator
     ) -> None:
         super().__init__(settings, representation, rng)
-        self.n_params = representation.n_params
+        self.n_params, self.dtype = representation.n_params, representation.dtype
         self.population = self._draw()
 
     def _draw(self) -> np.ndarray:
         shape = (self.settings.pop_size, self.n_params)
-        return (self.settings.init_std * self.rng.standard_normal(shape)).astype(np.float32)
+        return (self.settings.init_std * self.rng.standard_normal(shape)).astype(self.dtype)
 
     def ask(self) -> np.ndarray:
         """The random population of this generation."""
@@ -57,4 +57,4 @@ class RandomSearch(Algorithm[RandomSettings]):
         super().restore(arrays, meta)
         shape = self.population.shape
         population = invariants.real_array("population", arrays["population"], shape)
-        self.population = population.astype(np.float32)
+        self.population = population.astype(self.dtype)

@@ -76,6 +76,12 @@ class PolicySection:
     hidden: tuple[int, ...] = setting([16], low=1, doc="hidden layer sizes ([]: a linear policy)")
     activation: str = setting("tanh", choices=("tanh", "elu", "relu"), doc="hidden activation")
     bias: bool = setting(True, doc="each layer adds a bias (false: weights only, as ARS's M x)")
+    precision: str = setting(
+        "float32",
+        choices=("float32", "float64"),
+        doc="dtype of the MLP's parameters and forward pass (ARS's code: float64); "
+        "observations reach it as float32",
+    )
     stochastic: bool = setting(False, doc="sample actions instead of taking the most likely")
     action_std: float = setting(0.1, low=0.0, doc="std of the noise of sampled Box actions")
     box_actions: str = setting(

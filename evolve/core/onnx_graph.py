@@ -6,7 +6,8 @@ and `Add` per layer with the activation between layers, and the head (`GreaterOr
 `Tanh` scaled to the bounds, or `Max`/`Min` clipping). Input `obs`: a batch `(n, obs_dim)` of the
 file's observation dtype; output `action`: `n` int64 actions, or `(n, k)` float32 ones. Its
 actions agree with the policy file's to float32 rounding (ONNX runtimes order their sums as they
-like), not bit for bit. NEAT networks are graphs of their own: they export to `.npz` only.
+like), not bit for bit. NEAT networks are graphs of their own, and float64 MLPs
+(`policy.precision`) another dtype: they export to `.npz` only.
 """
 
 import json
@@ -97,6 +98,8 @@ def model_bytes(arrays: dict[str, np.ndarray], source: str) -> bytes:
         raise UsageError(
             f"{source}: a {meta['network']['kind']} network exports to .npz only (ONNX: MLPs)"
         )
+    if arrays["weight_0"].dtype != np.float32:
+        raise UsageError(f"{source}: a float64 MLP exports to .npz only (ONNX: float32 MLPs)")
     g = _Graph()
     h = _seen(g, arrays, meta)
     sizes, activation = meta["network"]["sizes"], meta["network"]["activation"]

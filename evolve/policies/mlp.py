@@ -1,4 +1,4 @@
-"""The MLP policy: a flat float32 parameter vector <-> layers, and a batched forward pass.
+"""The MLP policy: a flat float32 (or float64) parameter vector <-> layers, a batched forward pass.
 
 A population is a `(P, D)` array, one flat vector per individual. Each layer's weights are stored
 row-major `(inputs, outputs)` followed by its biases, if it has them (`bias`: a layout without
@@ -35,13 +35,20 @@ class Piece:
 class MLPLayout:
     """Layer sizes `(obs_dim, hidden..., n_outputs)`, activation and action head of an MLP policy.
 
-    `bias`: whether each layer has biases in the flat vector (without, it plays zero biases).
+    `bias`: whether each layer has biases in the flat vector (without, it plays zero biases);
+    `precision`: the dtype of its parameters, forward pass and input, "float32" or "float64".
     """
 
     sizes: tuple[int, ...]
     activation: str
     head: ActionHead
     bias: bool = True
+    precision: str = "float32"
+
+    @property
+    def dtype(self) -> np.dtype:
+        """Its parameters' dtype."""
+        return np.dtype(self.precision)
 
     def pieces(self) -> list[Piece]:
         """Each layer's place in the flat vector, in order (the one order every user reads)."""
@@ -59,7 +66,7 @@ class MLPLayout:
 
     def unflatten(self, params: np.ndarray) -> list[Layer]:
         """Split `(P, D)` flat vectors into contiguous `(P, in, out)` weights and `(P, 1, out)` biases."""
-        params = np.asarray(params, dtype=np.float32)
+        params = np.asarray(params, dtype=self.dtype)
         if params.ndim != 2 or params.shape[1] != self.n_params:
             raise ValueError(f"expected parameters shaped (P, {self.n_params}), got {params.shape}")
         layers = []
@@ -68,7 +75,7 @@ class MLPLayout:
                 -1, p.inputs, p.outputs
             )
             if p.biases is None:
-                b = np.zeros((len(params), 1, p.outputs), dtype=np.float32)
+                b = np.zeros((len(params), 1, p.outputs), dtype=self.dtype)
             else:
                 b = params[:, p.biases : p.biases + p.outputs].reshape(-1, 1, p.outputs)
             layers.append((np.ascontiguousarray(w), np.ascontiguousarray(b)))

@@ -1,7 +1,7 @@
-"""Candidates as flat float32 parameter vectors of one MLP.
+"""Candidates as flat float32 (or float64, `policy.precision`) parameter vectors of one MLP.
 
 The GA, random search, the evolution strategies and REINFORCE optimise these.
-A batch is a contiguous `(P, n_params)` float32 array; a worker turns it into an `MLPActor`, and the
+A batch is a contiguous `(P, n_params)` array of that dtype; a worker turns it into an `MLPActor`, and the
 champion file holds its row as `params`.
 """
 
@@ -31,16 +31,21 @@ class ParameterVectors:
         """The MLP of `[policy]` between the env's observation and its action head."""
         head = heads.for_space(info.action_space, policy.action_std, policy.box_actions)
         sizes = (info.obs_dim, *policy.hidden, head.n_outputs)
-        return cls(MLPLayout(sizes, policy.activation, head, policy.bias))
+        return cls(MLPLayout(sizes, policy.activation, head, policy.bias, policy.precision))
 
     @property
     def n_params(self) -> int:
         """Length of one candidate."""
         return self.layout.n_params
 
+    @property
+    def dtype(self) -> np.dtype:
+        """Its candidates' dtype: float32, or float64 (`policy.precision`)."""
+        return self.layout.dtype
+
     def batch(self, candidates: Any) -> np.ndarray:
-        """Candidates as one contiguous `(P, n_params)` float32 array."""
-        rows = np.ascontiguousarray(candidates, dtype=np.float32)
+        """Candidates as one contiguous `(P, n_params)` array of `dtype`."""
+        rows = np.ascontiguousarray(candidates, dtype=self.dtype)
         if rows.ndim != 2 or rows.shape[1] != self.n_params:
             raise ValueError(f"expected candidates shaped (P, {self.n_params}), got {rows.shape}")
         return rows
@@ -57,16 +62,16 @@ class ParameterVectors:
 
     def champion_arrays(self, batch: np.ndarray, index: int) -> dict[str, np.ndarray]:
         """Row `index` as `params`."""
-        return {"params": np.array(batch[index], dtype=np.float32)}
+        return {"params": np.array(batch[index], dtype=self.dtype)}
 
     def from_champion(self, arrays: Mapping[str, np.ndarray]) -> np.ndarray:
         """The champion's `params` as a batch of one.
 
-        `ValueError` unless they are `n_params` finite float32 values.
+        `ValueError` unless they are `n_params` finite values of `dtype`.
         """
         params = arrays.get("params")
-        if params is None or params.dtype != np.float32 or params.shape != (self.n_params,):
-            raise ValueError(f"not a parameter vector of {self.n_params} float32 values")
+        if params is None or params.dtype != self.dtype or params.shape != (self.n_params,):
+            raise ValueError(f"not a parameter vector of {self.n_params} {self.dtype} values")
         if not np.isfinite(params).all():
             raise ValueError(f"params holds {params[~np.isfinite(params)][0]}: must be finite")
         return params[None]

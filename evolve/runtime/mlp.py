@@ -1,8 +1,9 @@
 """The MLP forward pass: one stacked `numpy.matmul` per layer, the activation between layers.
 
-Weights are `(P, inputs, outputs)` and biases `(P, 1 or E, outputs)`, float32, for observations
-`(P, E, inputs)`: each individual's `(E, inputs) @ (inputs, outputs)` product has the same shape
-whatever else is stacked with it (see `evolve.policies.mlp`).
+Weights are `(P, inputs, outputs)` and biases `(P, 1 or E, outputs)`, float32 (or float64: the
+forward pass computes in the weights' dtype), for observations `(P, E, inputs)`: each
+individual's `(E, inputs) @ (inputs, outputs)` product has the same shape whatever else is
+stacked with it (see `evolve.policies.mlp`).
 """
 
 from collections.abc import Callable
@@ -33,7 +34,7 @@ Layer = tuple[np.ndarray, np.ndarray]
 def outputs(layers: list[Layer], activation: str, obs: np.ndarray) -> np.ndarray:
     """Network outputs `(P, E, n_outputs)` for observations `(P, E, obs_dim)`."""
     act = _IN_PLACE.get(activation)
-    h = np.ascontiguousarray(obs, dtype=np.float32)
+    h = np.ascontiguousarray(obs, dtype=layers[0][0].dtype)
     last = len(layers) - 1
     for k, (w, b) in enumerate(layers):
         h = np.matmul(h, w)

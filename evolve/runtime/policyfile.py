@@ -18,8 +18,8 @@ Its member `meta` holds UTF-8 JSON as uint8 bytes:
 - `filter`: null, or `{"clip": C}` with arrays `obs_mean` and `obs_std` (the normalisation
   the champion was evaluated with: `clip((obs - mean) / std, -C, C)`, C = 0 for no clip);
 - `network`: `{"kind": "mlp", "sizes": [obs_dim, hidden..., n_outputs], "activation": A}` with
-  float32 arrays `weight_K` `(in, out)` and `bias_K` `(out,)` per layer K (a linear policy has
-  one layer), or `{"kind": "neat", "n_inputs": N, "activations": [...], "aggregations":
+  float32 (or float64, all alike) arrays `weight_K` `(in, out)` and `bias_K` `(out,)` per layer K
+  (a linear policy has one layer), or `{"kind": "neat", "n_inputs": N, "activations": [...], "aggregations":
   [...]}` with a compiled genome's arrays (`evolve.runtime.neat.FIELDS`), whose activation and
   aggregation codes index the two name lists;
 - `head`: `{"kind": "binary", "start": S, "threshold": T}`, `{"kind": "categorical", "start":
@@ -144,7 +144,7 @@ def _meta(reader: _Reader) -> dict[str, Any]:
 
 
 Forward = Callable[[np.ndarray], np.ndarray]
-"""Network outputs `(1, n, n_outputs)` of what the policy sees `(1, n, obs_dim)`, float32."""
+"""Network outputs `(1, n, n_outputs)` of what the policy sees `(1, n, obs_dim)`, in its dtype."""
 
 
 def _mlp(reader: _Reader, table: dict[str, Any], obs_dim: int) -> tuple[Forward, int]:
@@ -156,12 +156,15 @@ def _mlp(reader: _Reader, table: dict[str, Any], obs_dim: int) -> tuple[Forward,
     activation = reader.field(table, "activation", str, "network")
     if activation not in mlp.ACTIVATIONS:
         raise reader.fail(f"network.activation = {activation!r}: unknown")
+    shapes = list(zip(sizes[:-1], sizes[1:], strict=True))
+    first = reader.array("weight_0", shapes[0], (np.float32, np.float64))
+    dtype = first.dtype.type  # every layer's, float32 (or float64: `policy.precision`)
     layers = [
         (
-            np.ascontiguousarray(reader.array(f"weight_{k}", (i, o), (np.float32,))[None]),
-            reader.array(f"bias_{k}", (o,), (np.float32,))[None, None],
+            np.ascontiguousarray(reader.array(f"weight_{k}", (i, o), (dtype,))[None]),
+            reader.array(f"bias_{k}", (o,), (dtype,))[None, None],
         )
-        for k, (i, o) in enumerate(zip(sizes[:-1], sizes[1:], strict=True))
+        for k, (i, o) in enumerate(shapes)
     ]
     return (lambda seen: mlp.outputs(layers, activation, seen)), sizes[-1]
 

@@ -73,7 +73,7 @@ class Reinforce(Algorithm[ReinforceSettings]):
 
     def ask(self) -> np.ndarray:
         """The current policy, the one candidate of the iteration."""
-        return self.params.astype(np.float32)[None]
+        return self.params.astype(self.layout.dtype)[None]
 
     def tell(self, fitness: np.ndarray, evaluation: "Evaluation | None" = None) -> None:
         """One policy-gradient step from the iteration's recorded episodes."""

@@ -14,9 +14,8 @@ cma = pytest.importorskip("cma")  # pycma: a test-only dependency, the reference
 
 
 def make(n, seed=0, **settings):
-    return CMAES(
-        CMAESSettings(**settings), SimpleNamespace(n_params=n), np.random.default_rng(seed)
-    )
+    representation = SimpleNamespace(n_params=n, dtype=np.dtype(np.float32))
+    return CMAES(CMAESSettings(**settings), representation, np.random.default_rng(seed))
 
 
 def sphere(x):

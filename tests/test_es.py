@@ -26,7 +26,9 @@ def sphere(x):
 
 
 def make(cls, n=6, seed=0, **settings):
-    return cls(cls.Settings(**settings), SimpleNamespace(n_params=n), np.random.default_rng(seed))
+    """The algorithm on `n` float32 parameters (what it needs of a representation)."""
+    representation = SimpleNamespace(n_params=n, dtype=np.dtype(np.float32))
+    return cls(cls.Settings(**settings), representation, np.random.default_rng(seed))
 
 
 def distance(alg):

@@ -36,6 +36,34 @@ def test_forward_matches_layer_by_layer_reference(activation):
             )
 
 
+def test_a_layout_without_biases_plays_zero_biases():
+    with_bias = MLPLayout((4, 6, 3), "tanh", CategoricalHead(3))
+    without = MLPLayout((4, 6, 3), "tanh", CategoricalHead(3), bias=False)
+    assert without.n_params == 4 * 6 + 6 * 3 and with_bias.n_params == without.n_params + 6 + 3
+    rng = np.random.default_rng(0)
+    weights = rng.normal(size=(2, without.n_params)).astype(np.float32)
+    w1, w2 = weights[:, :24], weights[:, 24:]
+    zeros = np.zeros((2, 6), np.float32), np.zeros((2, 3), np.float32)
+    padded = np.concatenate([w1, zeros[0], w2, zeros[1]], axis=1)
+    obs = rng.normal(size=(2, 5, 4)).astype(np.float32)
+    out = without.outputs(without.unflatten(weights), obs)
+    assert np.array_equal(out, with_bias.outputs(with_bias.unflatten(padded), obs))
+    assert all(not b.any() for _, b in without.unflatten(weights))
+
+
+def test_a_float64_layout_computes_in_float64():
+    layout = MLPLayout((4, 6, 3), "tanh", CategoricalHead(3), precision="float64")
+    rng = np.random.default_rng(1)
+    params = rng.normal(size=(2, layout.n_params))
+    obs = rng.normal(size=(2, 5, 4))
+    layers = layout.unflatten(params)
+    assert all(w.dtype == b.dtype == np.float64 for w, b in layers)
+    out = layout.outputs(layers, obs)
+    (w1, b1), (w2, b2) = layers
+    expected = np.tanh(obs @ w1 + b1) @ w2 + b2
+    assert out.dtype == np.float64 and np.allclose(out, expected, rtol=1e-12, atol=1e-12)
+
+
 def test_rows_do_not_depend_on_what_else_is_stacked():
     layout = MLPLayout((8, 32, 32, 4), "tanh", CategoricalHead(4))
     rng = np.random.default_rng(1)
@@ -82,7 +110,7 @@ def test_box_head_stays_in_bounds():
 
 def test_clipping_box_head_acts_with_the_outputs_themselves():
     low, high = np.array([-2.0, 0.0]), np.array([2.0, 1.0])
-    clip, tanh = BoxHead(low, high, std=0.5, squash=False), BoxHead(low, high, std=0.5)
+    clip, tanh = BoxHead(low, high, std=0.5, actions="clip"), BoxHead(low, high, std=0.5)
     z = np.array([[[-50.0, 50.0], [0.25, 0.5], [1.5, -0.1]]], dtype=np.float32)
     before = z.copy()
     greedy = clip.greedy(z)
@@ -93,6 +121,19 @@ def test_clipping_box_head_acts_with_the_outputs_themselves():
     # the same Gaussian draw as the tanh head's, clipped instead of squashed
     u = np.arctanh((tanh.sample(z, 9, counters) - tanh.low) / tanh._range * 2 - 1)
     np.testing.assert_allclose(sampled, np.clip(u, low, high), atol=1e-4)
+
+
+def test_raw_box_head_hands_the_outputs_on_unclipped():
+    low, high = np.array([-2.0, 0.0]), np.array([2.0, 1.0])
+    raw, clip = BoxHead(low, high, std=0.5, actions="raw"), BoxHead(low, high, 0.5, "clip")
+    z = np.array([[[-50.0, 50.0], [0.25, 0.5]]], dtype=np.float32)
+    assert np.array_equal(raw.greedy(z), z) and raw.greedy(z).dtype == np.float32
+    counters = (np.zeros((1, 1)), np.arange(2)[None, :], np.zeros((1, 1), dtype=np.int64))
+    sampled = raw.sample(z, 9, counters)
+    assert np.array_equal(np.clip(sampled, low, high), clip.sample(z, 9, counters))
+    assert raw.describe()[0] == {"kind": "raw_box"}
+    with pytest.raises(ValueError, match="one of tanh, clip, raw"):
+        BoxHead(low, high, 0.5, "squash")
 
 
 def test_actor_sampling_depends_on_individual_ids_not_chunk_position():

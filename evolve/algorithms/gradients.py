@@ -66,12 +66,9 @@ def layers(layout: MLPLayout, params: np.ndarray) -> list[Layer64]:
     if params.shape != (layout.n_params,):
         raise ValueError(f"expected parameters shaped ({layout.n_params},), got {params.shape}")
     result = []
-    offset = 0
-    for n_in, n_out in zip(layout.sizes[:-1], layout.sizes[1:], strict=True):
-        w = params[offset : offset + n_in * n_out].reshape(n_in, n_out)
-        offset += n_in * n_out
-        b = params[offset : offset + n_out]
-        offset += n_out
+    for p in layout.pieces():
+        w = params[p.weights : p.weights + p.inputs * p.outputs].reshape(p.inputs, p.outputs)
+        b = np.zeros(p.outputs) if p.biases is None else params[p.biases : p.biases + p.outputs]
         result.append((w, b))
     return result
 
@@ -131,13 +128,15 @@ def backward(layout: MLPLayout, params: np.ndarray, run: Forward, delta: np.ndar
     """dJ/dparams `(D,)` from dJ/dz `(N, n_outputs)` at the outputs of the forward pass `run`.
 
     For each layer k from the last, with input h and pre-activation a = h @ w + b:
-    dJ/dw = h^T @ dJ/da, dJ/db = sum_t dJ/da, and dJ/da_{k-1} = (dJ/da @ w^T) * activation'(a_{k-1}).
+    dJ/dw = h^T @ dJ/da, dJ/db = sum_t dJ/da (for a layout with biases), and
+    dJ/da_{k-1} = (dJ/da @ w^T) * activation'(a_{k-1}).
     """
     net = layers(layout, params)
     grads: list[np.ndarray] = []
     for k in reversed(range(len(net))):
         w, _ = net[k]
-        grads[:0] = [(run.inputs[k].T @ delta).ravel(), delta.sum(axis=0)]
+        bias = [delta.sum(axis=0)] if layout.bias else []
+        grads[:0] = [(run.inputs[k].T @ delta).ravel(), *bias]
         if k > 0:
             delta = (delta @ w.T) * _activation_derivative(layout.activation, run.pre[k - 1])
     return np.concatenate(grads)

@@ -13,6 +13,10 @@ from typing import Any
 from evolve.config.fields import coerce, setting
 from evolve.config.plugins import algorithms
 
+#: Which candidates of a generation play the same episode starts (`evaluation.starts`): all of
+#: them (common random numbers), each mirrored pair, or each candidate on its own.
+STARTS = ("shared", "pairs", "own")
+
 
 @dataclass(frozen=True)
 class RunSection:
@@ -36,6 +40,12 @@ class RunSection:
     eval_episodes: int = setting(100, low=1, doc="episodes of a held-out evaluation")
     eval_block: int = setting(
         0, low=0, doc="held-out episodes per block, blocks shared by the workers (0: one block)"
+    )
+    champion: str = setting(
+        "best",
+        choices=("best", "latest"),
+        doc="the champion: the best contender by training fitness so far, or the latest "
+        "generation's (a policy gradient's is always its latest)",
     )
     checkpoint_every: int = setting(5, low=1, doc="write a checkpoint every N generations")
     keep_checkpoints: int = setting(3, low=1, doc="how many of the newest checkpoints to keep")
@@ -65,12 +75,20 @@ class PolicySection:
 
     hidden: tuple[int, ...] = setting([16], low=1, doc="hidden layer sizes ([]: a linear policy)")
     activation: str = setting("tanh", choices=("tanh", "elu", "relu"), doc="hidden activation")
+    bias: bool = setting(True, doc="each layer adds a bias (false: weights only, as ARS's M x)")
+    precision: str = setting(
+        "float32",
+        choices=("float32", "float64"),
+        doc="dtype of the MLP's parameters and forward pass (ARS's code: float64); "
+        "observations reach it as float32",
+    )
     stochastic: bool = setting(False, doc="sample actions instead of taking the most likely")
     action_std: float = setting(0.1, low=0.0, doc="std of the noise of sampled Box actions")
     box_actions: str = setting(
         "tanh",
-        choices=("tanh", "clip"),
-        doc="Box actions: tanh of the outputs scaled to the bounds, or the outputs clipped to them",
+        choices=("tanh", "clip", "raw"),
+        doc="Box actions: tanh of the outputs scaled to the bounds, the outputs clipped to them, "
+        "or the outputs unclipped (the env clamps them, as MuJoCo does)",
     )
     normalize_obs: bool = setting(
         False, doc="standardise observations with running statistics of training rollouts"
@@ -93,6 +111,17 @@ class EvaluationSection:
     """The `[evaluation]` section: fitness and where it is computed."""
 
     episodes: int = setting(5, low=1, doc="episodes per fitness evaluation")
+    starts: str = setting(
+        "shared",
+        choices=STARTS,
+        doc="which candidates share episode starts: all, each mirrored pair, or none "
+        "(default: the algorithm's)",
+    )
+    count_center: bool = setting(
+        True,
+        doc="count the centre's training episodes in env_steps and evaluations "
+        "(false: uncounted, as held-out episodes are)",
+    )
     reward_shift: float = setting(
         0.0, doc="subtracted from each reward the algorithm learns from (history: the env's own)"
     )

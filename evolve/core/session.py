@@ -7,8 +7,11 @@ files, the champion file, checkpoints and the reporters.
 
 The champion is the best contender by training fitness so far (a tie goes to the newer), where
 the contenders are the asked candidates, or the algorithm's `center()` when it has one (the
-distribution mean of an evolution strategy, evaluated on the same episodes as the candidates);
-for an algorithm whose one candidate is its current policy (`Needs.current_policy`), the latest one.
+distribution mean of an evolution strategy, evaluated beside the candidates: on their episodes,
+or on its own start, `evolve.core.starts`; its episodes counted in the env steps unless
+`evaluation.count_center = false`); the latest generation's best contender with
+`run.champion = "latest"`, and for an algorithm whose one candidate is its current policy
+(`Needs.current_policy`).
 It is saved with the observation filter it was evaluated with.
 """
 
@@ -26,7 +29,17 @@ from typing import Any
 import numpy as np
 
 from evolve.config import Config
-from evolve.core import checkpoint, history, machine, pinned, rundir, seeding, selected, store
+from evolve.core import (
+    checkpoint,
+    history,
+    machine,
+    pinned,
+    rundir,
+    seeding,
+    selected,
+    starts,
+    store,
+)
 from evolve.core.algorithm import Algorithm, Recorded
 from evolve.core.champion import playable
 from evolve.core.checkpoint import SessionState
@@ -36,6 +49,7 @@ from evolve.core.signals import GenerationAbandoned, GracefulStop
 from evolve.core.stop import Stop
 from evolve.errors import RunFailure, UsageError
 from evolve.evaluation import Evaluation, Evaluator, PlayOptions
+from evolve.evaluation.rollout import Seeds
 from evolve.policies.normalization import ObsFilter, ObsStats
 
 log = logging.getLogger("evolve.session")
@@ -95,12 +109,13 @@ class Snapshot:
 
 def generation_inputs(
     config: Config, algorithm: "Algorithm[Any]", generation: int, obs_filter: ObsFilter | None
-) -> tuple[Any, int, list[int], PlayOptions]:
+) -> tuple[Any, int, Seeds, PlayOptions]:
     """What a generation evaluates, and how.
 
     Returns the asked candidates, then the center if the algorithm has one (as one batch); how
-    many were asked; the episode seeds; and how they play (`obs_filter`: the statistics of the
-    generations before; None without normalisation).
+    many were asked; the episode seeds (`starts.training_seeds`: shared, or a row each); and how
+    they play (`obs_filter`: the statistics of the generations before; None without
+    normalisation).
     """
     rep = algorithm.representation
     batch = rep.batch(algorithm.ask())
@@ -109,7 +124,7 @@ def generation_inputs(
     if center is not None:
         batch = rep.concat(batch, rep.batch(center))
     seed = config.run.seed
-    seeds = seeding.training_episode_seeds(seed, generation, config.evaluation.episodes)
+    seeds = starts.training_seeds(config, type(algorithm), generation, asked, center is not None)
     sampled = algorithm.needs.sampled_actions or config.policy.stochastic
     options = PlayOptions(
         sample_key=seeding.sampling_key(seed, generation) if sampled else None,
@@ -279,7 +294,7 @@ class Session:
         contenders = fitness[offset:]
         best = int(ranking(contenders)[0])
         p = self.progress
-        keeps_best = not self.algorithm.needs.current_policy
+        keeps_best = self.config.run.champion == "best" and not self.algorithm.needs.current_policy
         if np.isnan(contenders[best]) or (contenders[best] < p.champion_fitness and keeps_best):
             return None
         p.champion = self.representation.champion_arrays(batch, offset + best)
@@ -340,8 +355,9 @@ class Session:
         algo.tell(learned, training)
         if p.obs_stats is not None and training.obs_moments is not None:
             p.obs_stats.add(training.obs_moments)
-        steps_before, p.env_steps = p.env_steps, p.env_steps + result.env_steps
-        p.evaluations += len(batch)
+        counted = result if self.config.evaluation.count_center else training
+        steps_before, p.env_steps = p.env_steps, p.env_steps + counted.env_steps
+        p.evaluations += len(counted.fitness)
         new_champion = self._update_champion(
             generation, batch, 0 if asked == len(batch) else asked, result.fitness, obs_filter
         )

@@ -41,7 +41,7 @@ class GaussianVectors(ParameterVectors):
         if len(batch) and not (log_std == log_std[0]).all():
             raise ValueError("the rows of a batch of PPO policies share one log std")
         std = np.exp(log_std[0]) if len(batch) else np.ones(self.n_log_std, dtype=np.float32)
-        layout = replace(self.layout, head=BoxHead(head.low, head.high, std, head.squash))
+        layout = replace(self.layout, head=BoxHead(head.low, head.high, std, head.actions))
         return MLPActor(layout, batch[:, : self.layout.n_params], ids=ids, sample_key=sample_key)
 
     def describe(self, batch: np.ndarray) -> Description:

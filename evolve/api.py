@@ -21,7 +21,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from evolve.config import Config, Sources, build, load_source, read_toml, resolve
+from evolve.config import Config, Sources, build, load_source, resolve, saved_sources
 from evolve.config.fields import argument
 from evolve.core import rundir
 from evolve.core.history import Row
@@ -187,8 +187,7 @@ def resume(
     checked = _session_arguments(reporters, stop)
     run_dir = _run_dir(run)
     path = run_dir / rundir.CONFIG_FILE
-    sources = Sources()
-    sources.add_table(read_toml(path), str(path))
+    sources = saved_sources(path)
     for (section, key), value in changes.items():
         if value is not None:
             try:

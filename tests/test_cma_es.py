@@ -3,33 +3,43 @@
 import io
 import json
 import math
+import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from helpers import TINY, outcome, usage_error
 
-from evolve.algorithms.cma_es import CMAES, FULL_MAX_PARAMS, CMAESSettings, Parameters
+import evolve
+from evolve.algorithms.cma_es import (
+    CMAES,
+    FULL_MAX_PARAMS,
+    MAX_CONDITION,
+    CMAESSettings,
+    Parameters,
+    _DiagonalCovariance,
+    _FullCovariance,
+)
+from evolve.config import load_file
 
 cma = pytest.importorskip("cma")  # pycma: a test-only dependency, the reference implementation
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+from support.cma_reference import (  # noqa: E402
+    Case,
+    discus,
+    evolve_evals,
+    pycma_evals,
+    rosenbrock,
+    sphere,
+)
 
 
 def make(n, seed=0, **settings):
     return CMAES(
         CMAESSettings(**settings), SimpleNamespace(n_params=n), np.random.default_rng(seed)
     )
-
-
-def sphere(x):
-    return np.sum((x - 1) ** 2, axis=1)
-
-
-def rosenbrock(x):
-    return np.sum(100 * (x[:, 1:] - x[:, :-1] ** 2) ** 2 + (1 - x[:, :-1]) ** 2, axis=1)
-
-
-def rastrigin(x):
-    z = x - 2  # the start, 0, is a local optimum two basins away from the global one
-    return 10 * z.shape[1] + np.sum(z**2 - 10 * np.cos(2 * np.pi * z), axis=1)
 
 
 def saved(algo):
@@ -55,17 +65,30 @@ def test_default_population_is_pycmas(n):
     assert make(1).ask().shape == (4, 1)
 
 
-@pytest.mark.parametrize("n, pop_size", [(10, 0), (10, 50), (300, 0)])
-def test_weights_and_mueff(n, pop_size):
+@pytest.mark.parametrize("n, pop_size", [(10, 0), (10, 50), (300, 0), (5, 7), (2, 5), (40, 0)])
+def test_weights_learning_rates_and_mueff_are_pycmas(n, pop_size):
     p = Parameters.default(n, pop_size)
-    assert p.mu == p.lam // 2 and len(p.weights) == p.mu
+    assert p.mu == p.lam // 2 and len(p.weights) == p.mu and len(p.negative) == p.lam - p.mu
     assert math.isclose(p.weights.sum(), 1.0)
     assert np.all(p.weights > 0) and np.all(np.diff(p.weights) < 0)
+    assert np.all(p.negative <= 0) and np.all(np.diff(p.negative) < 0)
+    assert math.isclose(p.weight_sum, 1 + p.negative.sum())
     raw = np.log((p.lam + 1) / 2) - np.log(np.arange(1, p.mu + 1))
     assert math.isclose(p.mueff, raw.sum() ** 2 / np.sum(raw**2))
     pycma = cma.CMAEvolutionStrategy(np.zeros(n), 1.0, {"verbose": -9, "popsize": p.lam}).sp
-    assert np.allclose(p.weights, pycma.weights[: p.mu])
+    assert np.allclose(np.concatenate([p.weights, p.negative]), pycma.weights, rtol=1e-12)
     assert math.isclose(p.mueff, pycma.weights.mueff)
+    assert math.isclose(p.c1, pycma.c1) and math.isclose(p.cmu, pycma.cmu)
+
+
+def test_without_active_the_tutorials_positive_weights_and_rates():
+    n = 10
+    p, active = Parameters.default(n, active=False), Parameters.default(n)
+    assert len(p.negative) == 0 and p.weight_sum == 1.0
+    assert np.array_equal(p.weights, active.weights) and p.c1 == active.c1
+    assert math.isclose(p.cmu, 2 * (p.mueff - 2 + 1 / p.mueff) / ((n + 2) ** 2 + p.mueff))
+    pycma = cma.CMAEvolutionStrategy(np.zeros(n), 1.0, {"verbose": -9, "CMA_active": False}).sp
+    assert np.all(np.asarray(pycma.weights[p.mu :]) == 0) and p.cmu < pycma.cmu
 
 
 def test_diagonal_learning_rates_are_scaled_by_n_plus_2_over_3():
@@ -97,10 +120,11 @@ def test_check(settings, keys):
 # --- one update by hand --------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("active", [True, False])
 @pytest.mark.parametrize("covariance", ["full", "diagonal"])
-def test_first_tell_by_hand(covariance):
+def test_first_tell_by_hand(covariance, active):
     n, sigma = 6, 0.3
-    algo = make(n, seed=3, sigma=sigma, covariance=covariance)
+    algo = make(n, seed=3, sigma=sigma, covariance=covariance, active=active)
     p = algo.params
     x = algo.ask()
     y = algo.steps.copy()  # C = I: the steps are standard normal
@@ -108,7 +132,8 @@ def test_first_tell_by_hand(covariance):
     fitness = -sphere(x.astype(np.float64))
     algo.tell(fitness, None)
 
-    best = np.argsort(-fitness)[: p.mu]
+    order = np.argsort(-fitness)
+    best, worst = order[: p.mu], order[p.mu :]
     step = p.weights @ y[best]
     assert np.allclose(algo.center()[0], p.weights @ x[best].astype(np.float64), atol=1e-6)
     assert np.allclose(algo.mean, sigma * step)
@@ -117,8 +142,13 @@ def test_first_tell_by_hand(covariance):
     assert ps_unbiased < (1.4 + 2 / (n + 1)) * p.chi_n  # h_sigma = 1: p_c is not stalled
     pc = math.sqrt(p.cc * (2 - p.cc) * p.mueff) * step
     assert np.allclose(algo.ps, ps) and np.allclose(algo.pc, pc)
-    C = (1 - p.c1 - p.cmu) * np.eye(n) + p.c1 * np.outer(pc, pc)
+    total = sum(p.weights) + sum(p.negative)  # 1 without active, less with it
+    C = (1 - p.c1 - p.cmu * total) * np.eye(n) + p.c1 * np.outer(pc, pc)
     C += p.cmu * sum(w * np.outer(yi, yi) for w, yi in zip(p.weights, y[best], strict=True))
+    # C = I: the worst steps' Mahalanobis norms are their lengths, each scaled to sqrt(n)
+    for w, yi in zip(p.negative, y[worst] if active else [], strict=True):
+        C += p.cmu * w * n / (yi @ yi) * np.outer(yi, yi)
+    assert len(p.negative) == (p.lam - p.mu if active else 0) and (total < 1) == active
     assert np.allclose(algo.cov.C, C if covariance == "full" else np.diag(C))
     norm_ps = np.linalg.norm(ps)
     assert math.isclose(algo.sigma, sigma * math.exp(p.cs / p.damps * (norm_ps / p.chi_n - 1)))
@@ -126,7 +156,7 @@ def test_first_tell_by_hand(covariance):
 
 def test_h_sigma_stalls_the_rank_one_path_while_sigma_grows_fast():
     n = 10
-    algo = make(n, sigma=1e-3, covariance="diagonal")
+    algo = make(n, sigma=1e-3, covariance="diagonal", active=False)  # positive weights only
     p, stalled = algo.params, 0
     for _ in range(10):  # a linear function from a tiny step size: p_sigma grows long
         pc, C, y, x = algo.pc.copy(), algo.cov.C.copy(), algo.steps.copy(), algo.ask()
@@ -149,6 +179,35 @@ def test_full_covariance_stays_symmetric_and_decomposed():
     cov = algo.cov  # just decomposed
     assert cov.every > 1 and cov.age == 0 and np.array_equal(cov.C, cov.C.T)
     assert np.all(cov.D > 0) and np.allclose(cov.B * cov.D**2 @ cov.B.T, cov.C)
+
+
+@pytest.mark.parametrize("covariance", ["full", "diagonal"])
+def test_active_updates_keep_c_positive_definite(covariance):
+    algo = make(12, seed=5, sigma=0.5, covariance=covariance)
+    smallest = []
+    for _ in range(300):  # the rotated discus: C learns an eigenvalue 1e-6 of the others'
+        algo.tell(-discus(algo.mean + algo.sigma * algo.steps), None)
+        C = algo.cov.C if covariance == "full" else np.diag(algo.cov.C)
+        eigenvalues = np.linalg.eigvalsh((C + C.T) / 2)
+        smallest.append(eigenvalues[0] / eigenvalues[-1])
+    assert min(smallest) > 0 and smallest[-1] < 1e-3  # positive-definite, and ill-conditioned
+    assert np.all(algo.cov.D > 0)
+
+
+@pytest.mark.parametrize("covariance", ["full", "diagonal"])
+def test_condition_is_held_at_the_limit(covariance):
+    cov = _FullCovariance(3, 1, 1e6) if covariance == "full" else _DiagonalCovariance(3, 1e6)
+    e1 = np.array([[1.0, 0.0, 0.0]])
+    cov.update(1.0, np.array([-1.0]), e1)  # C = diag(0, 1, 1): singular
+    C = cov.C if covariance == "full" else np.diag(cov.C)
+    shifted = [1e-6, 1 + 1e-6, 1 + 1e-6]  # C + 1e-6 I: its condition about 1e6
+    assert np.allclose(np.linalg.eigvalsh(C), shifted, rtol=1e-9, atol=0)
+    assert np.allclose(np.sort(cov.D**2), shifted, rtol=1e-9, atol=0)
+
+
+def test_condition_limit_only_with_active():
+    assert make(5).cov.max_condition == MAX_CONDITION
+    assert make(5, active=False).cov.max_condition == math.inf
 
 
 # --- determinism, state, failures ----------------------------------------------------------------
@@ -239,62 +298,88 @@ def test_generations_without_a_ranking_change_nothing(covariance, value):
 
 # --- against pycma -------------------------------------------------------------------------------
 
-
-def evolve_evals(f, n, lam, sigma, covariance, target, seed, budget):
-    """Evaluations until a candidate of evolve's CMA-ES reaches `target` (inf if not in budget)."""
-    algo = make(n, seed=seed, pop_size=lam, sigma=sigma, covariance=covariance)
-    evals = 0
-    while evals < budget:
-        values = f(algo.ask().astype(np.float64))
-        evals += len(values)
-        if values.min() <= target:
-            return evals
-        algo.tell(-values, None)
-    return math.inf
-
-
-def pycma_evals(f, n, lam, sigma, covariance, target, seed, budget):
-    """The same for pycma from the same start, step size and population; its stops disabled."""
-    options = {
-        "seed": seed + 1,  # pycma draws a random seed for 0
-        "popsize": lam,
-        "CMA_diagonal": covariance == "diagonal",
-        "verbose": -9,
-        **dict.fromkeys(("tolx", "tolfun", "tolfunhist", "tolflatfitness"), 0),
-        "tolstagnation": np.inf,
-    }
-    es = cma.CMAEvolutionStrategy(np.zeros(n), sigma, options)
-    evals = 0
-    while evals < budget:
-        x = es.ask()
-        values = f(np.asarray(x))
-        evals += len(values)
-        if values.min() <= target:
-            return evals
-        es.tell(x, values.tolist())
-    return math.inf
-
-
-# (function, n, lambda (0: default), sigma0, covariance, target, seeds, budget)
+# (case, seeds): evolve's median evaluations to the target within 1.15x pycma's, from the same
+# start, step size and population (`benchmarks/support/cma_reference.py`; the whole table is
+# `benchmarks/cma_vs_pycma.py`). Each case takes a few seconds, pycma's share the most.
 REFERENCE_CASES = [
-    (sphere, 10, 0, 0.5, "full", 1e-8, 5, 5_000),
-    (sphere, 10, 0, 0.5, "diagonal", 1e-8, 5, 5_000),
-    (rosenbrock, 8, 0, 0.5, "full", 1e-8, 5, 20_000),
+    (Case("sphere", 10, 0.5, 1e-8, 5_000), 5),
+    (Case("sphere", 10, 0.5, 1e-8, 5_000, covariance="diagonal"), 5),
+    (Case("rosenbrock", 8, 0.5, 1e-8, 20_000), 5),
     # sep-CMA-ES needs ~20x the evaluations along Rosenbrock's curved valley: a smaller case
-    (rosenbrock, 5, 0, 0.5, "diagonal", 1e-3, 3, 80_000),
-    (rastrigin, 3, 200, 2.0, "full", 1e-5, 5, 40_000),
-    (rastrigin, 3, 200, 2.0, "diagonal", 1e-5, 5, 40_000),
+    (Case("rosenbrock", 5, 0.5, 1e-3, 80_000, covariance="diagonal"), 3),
+    (Case("rastrigin", 3, 2.0, 1e-5, 40_000, pop_size=200), 5),
+    (Case("rastrigin", 3, 2.0, 1e-5, 40_000, pop_size=200, covariance="diagonal"), 5),
+    (Case("ellipsoid", 10, 0.5, 1e-8, 20_000), 5),
+    (Case("cigar", 10, 0.5, 1e-8, 20_000), 5),
+    (Case("discus", 10, 0.5, 1e-8, 20_000), 5),
+    (Case("axis_ellipsoid", 10, 0.5, 1e-8, 20_000, covariance="diagonal"), 5),
+    (Case("ackley", 10, 2.0, 1e-6, 20_000, pop_size=20), 5),
+    (Case("schwefel", 10, 200.0, 1500.0, 40_000, pop_size=100), 9),
+]
+SLOW_CASES = [
+    *((Case(f, 20, 0.5, 1e-8, 100_000), 5) for f in ("ellipsoid", "cigar", "discus")),
+    (Case("ellipsoid", 40, 0.5, 1e-8, 200_000), 5),
+    (Case("ackley", 20, 2.0, 1e-6, 50_000), 5),
+    (Case("rastrigin", 10, 2.0, 1e-5, 100_000, pop_size=400), 9),
 ]
 
 
 @pytest.mark.parametrize(
-    "case", REFERENCE_CASES, ids=[f"{c[0].__name__}-{c[1]}-{c[4]}" for c in REFERENCE_CASES]
+    "case, seeds",
+    [
+        *REFERENCE_CASES,
+        *(pytest.param(*case, marks=pytest.mark.slow) for case in SLOW_CASES),
+    ],
+    ids=[case.label() for case, _ in [*REFERENCE_CASES, *SLOW_CASES]],
 )
-def test_as_fast_as_pycma(case):
-    f, n, lam, sigma, covariance, target, seeds, budget = case
-    lam = lam or Parameters.default(n).lam
-    args = (f, n, lam, sigma, covariance, target)
-    ours = np.median([evolve_evals(*args, seed, budget) for seed in range(seeds)])
-    reference = np.median([pycma_evals(*args, seed, budget) for seed in range(seeds)])
+def test_as_fast_as_pycma(case, seeds):
+    ours = np.median([evolve_evals(case, seed) for seed in range(seeds)])
+    reference = np.median([pycma_evals(case, seed) for seed in range(seeds)])
     assert math.isfinite(ours) and math.isfinite(reference)
-    assert 0.4 <= ours / reference <= 2.5, (ours, reference)
+    assert 0.5 <= ours / reference <= 1.15, (ours, reference)
+
+
+def test_active_takes_fewer_evaluations_on_the_discus():
+    case = Case("discus", 10, 0.5, 1e-8, 20_000)
+    active = np.median([evolve_evals(case, seed) for seed in range(5)])
+    passive = np.median([evolve_evals(case, seed, active=False) for seed in range(5)])
+    assert active < 0.7 * passive, (active, passive)
+
+
+# --- runs made before `active` existed ------------------------------------------------------------
+
+RUN = {
+    **TINY,
+    "run.algorithm": "cma-es",
+    "cma-es.pop_size": 6,
+    "policy.hidden": [4],
+    "run.target": math.inf,
+    "run.checkpoint_every": 2,
+    "evaluation.workers": 1,
+}
+
+
+def test_a_run_made_before_active_existed_resumes_as_it_was_made(tmp_path):
+    def run(name, generations, **more):
+        cfg = evolve.make_config(None, {**RUN, "run.generations": generations, **more})
+        return evolve.run(cfg, name=name, directory=tmp_path).path
+
+    straight = run("straight", 4, **{"cma-es.active": False})
+    then = run("then", 2, **{"cma-es.active": False})
+    path = then / "config.toml"
+    path.write_text(path.read_text().replace("active = false\n", ""))  # as evolve 0.2 wrote it
+    assert "active" not in path.read_text() and load_file(path).algorithm.active is False
+    evolve.resume(then, generations=4)
+    assert outcome(then) == outcome(straight) and "active = false" in path.read_text()
+    assert outcome(run("active", 4))[0] != outcome(straight)[0]  # the default is another search
+
+
+def test_a_config_file_without_the_key_gets_the_default(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text('[run]\nalgorithm = "cma-es"\n\n[cma-es]\npop_size = 6\n')
+    assert evolve.make_config(str(path)).algorithm.active is True
+
+
+def test_a_bad_active_names_the_key():
+    message = usage_error(evolve.make_config, None, {**RUN, "cma-es.active": "maybe"})
+    assert "cma-es.active" in message and "maybe" in message

@@ -1,18 +1,31 @@
 """CMA-ES over parameter vectors, with a full or a diagonal covariance matrix.
 
-The full variant is the standard (mu/mu_w, lambda)-CMA-ES of Hansen's tutorial [1]: lambda
-candidates x_k = m + sigma * y_k with y_k ~ N(0, C); the mean moves to the weighted recombination
-of the best mu = lambda // 2 (positive log weights); cumulative step-size adaptation (CSA) sets
-sigma; C learns from the evolution path p_c (rank-one, stalled by h_sigma while p_sigma is long)
-and from the selected steps (rank-mu). The defaults are the tutorial's (Table 1, with its
-negative weights left out); as in pycma, sigma grows by at most a factor e per generation.
+The full variant is the (mu/mu_w, lambda)-CMA-ES of Hansen's tutorial [1], with its active
+covariance update [2] as pycma runs by default (`CMA_active`): lambda candidates x_k = m + sigma
+* y_k with y_k ~ N(0, C); the mean moves to the weighted recombination of the best mu = lambda
+// 2 (positive log weights); cumulative step-size adaptation (CSA) sets sigma; C learns from the
+evolution path p_c (rank-one, stalled by h_sigma while p_sigma is long), from the selected steps
+(rank-mu) and, with `active`, from the worst lambda - mu steps, with negative weights that shrink
+C along the directions that did badly ([1], eq. 53 and Table 1: their sum set by alpha_mu^-,
+alpha_mueff^- and alpha_posdef^-). Each such step is first scaled to the Mahalanobis norm sqrt(n)
+(its weight times n / ||C^(-1/2) y||^2), which with alpha_posdef^- keeps C positive-definite;
+as a guard against rounding and against degenerate runs (a search stuck at the resolution of
+float64, whose rankings are noise), C's condition number is held at MAX_CONDITION by adding to
+its diagonal. With `active` the learning rates are pycma's (c1 smaller for lambda < 6, cmu with
+its rank-mu offset 1/4: `cma/options_parameters.py`); without it, they are the tutorial's and
+there are no negative weights, exactly evolve's CMA-ES before the key existed (a run made then
+resumes with `active = false`). Measured against pycma (`benchmarks/cma_vs_pycma.py`,
+docs/algorithms.md) the active update takes 40-50% fewer evaluations on the discus and 10-30%
+on the rotated ellipsoid. As in pycma, sigma grows by at most a factor e per generation.
 C = B diag(D^2) B^T is decomposed lazily, once every ceil(1 / (10 n (c1 + cmu))) updates as in
 [1] and pycma, so that sampling stays O(n^2) per candidate; in between, the last B and D are used.
 
-The diagonal variant is sep-CMA-ES [2]: C is kept diagonal, which costs O(n) per candidate and
+The diagonal variant is sep-CMA-ES [3]: C is kept diagonal, which costs O(n) per candidate and
 suits neural-network policies with thousands of weights, and, as there are only n variances to
-learn, c1 and cmu are multiplied by (n + 2) / 3 (c1 at most 1, cmu at most 1 - c1). (pycma's
-`CMA_diagonal` uses learning rates of its own, of about the same size.)
+learn, c1 and cmu are multiplied by (n + 2) / 3 (c1 at most 1, cmu at most 1 - c1). It takes the
+active update too (the diagonal of the full one), which measured as good or better on the axis-
+parallel ellipsoid, the sphere, Ackley and Rastrigin. (pycma's `CMA_diagonal` uses learning
+rates of its own, of about the same size, and a multiplicative update of the variances.)
 
 `covariance = "auto"` takes full C up to FULL_MAX_PARAMS = 500 parameters, diagonal above.
 Measured on this project's 2-core machine (numpy, OpenBLAS), one `tell` (the update and the next
@@ -22,13 +35,16 @@ decomposing (one tell in 15), 130-180 ms on average, and C and B take 64 MB in e
 diagonal 1.3-1.7 ms. Full C also learns slowly at that size (cmu ~ 2 mu_eff / n^2).
 
 evolve maximises fitness and CMA-ES minimises, so candidates are ranked by descending fitness
-(the order of ascending -fitness), failed (NaN) ones last (`shaping.ranking`). A generation that
+(the order of ascending -fitness), failed (NaN) ones last (`shaping.ranking`), where the active
+update counts them among the worst. A generation that
 ranks nothing (all failed, or all equal, as when every candidate reaches an env's maximum return)
 teaches nothing: the distribution is kept and a new one is sampled. Learning from such ties would
 select at random, a random walk in which C slowly degenerates (pycma stops on flat fitness).
 
 [1] N. Hansen, "The CMA Evolution Strategy: A Tutorial", arXiv:1604.00772, 2016.
-[2] R. Ros and N. Hansen, "A Simple Modification in CMA-ES Achieving Linear Time and Space
+[2] G. A. Jastrebski and D. V. Arnold, "Improving Evolution Strategies through Active Covariance
+    Matrix Adaptation", IEEE Congress on Evolutionary Computation (CEC), 2006.
+[3] R. Ros and N. Hansen, "A Simple Modification in CMA-ES Achieving Linear Time and Space
     Complexity", Parallel Problem Solving from Nature (PPSN X), 2008.
 """
 
@@ -49,6 +65,9 @@ if TYPE_CHECKING:
 #: Up to this many parameters, `covariance = "auto"` adapts a full covariance matrix.
 FULL_MAX_PARAMS = 500
 
+#: With `active`, C's condition number is held at most this (where pycma stops, tolconditioncov).
+MAX_CONDITION = 1e14
+
 
 @dataclass(frozen=True)
 class CMAESSettings:
@@ -67,6 +86,14 @@ class CMAESSettings:
     )
     init_std: float = setting(
         0.0, low=0.0, doc="std of the initial mean's parameters, drawn N(0, init_std) (0: zeros)"
+    )
+    active: bool = setting(
+        True,
+        before=False,
+        doc=(
+            "active CMA: the worst half's steps shrink C (negative weights, pycma's default); "
+            "a run made before this key existed resumes with false"
+        ),
     )
 
     def check(self) -> list[tuple[str, str]]:
@@ -88,6 +115,8 @@ class Parameters:
     lam: int
     mu: int
     weights: np.ndarray  # (mu,) positive, decreasing, summing to 1
+    negative: np.ndarray  # (lambda - mu,) <= 0, decreasing, for ranks mu..lambda-1 (active only)
+    weight_sum: float  # the sum of all weights, 1 without negative ones
     mueff: float  # variance effective selection mass, 1 / sum(weights**2)
     cc: float
     cs: float
@@ -97,23 +126,51 @@ class Parameters:
     chi_n: float  # E||N(0, I)||
 
     @classmethod
-    def default(cls, n: int, pop_size: int = 0, diagonal: bool = False) -> "Parameters":
-        """The tutorial's defaults; for `diagonal`, c1 and cmu scaled by (n + 2) / 3 ([2])."""
+    def default(
+        cls, n: int, pop_size: int = 0, diagonal: bool = False, active: bool = True
+    ) -> "Parameters":
+        """The tutorial's defaults; for `diagonal`, c1 and cmu scaled by (n + 2) / 3 ([3]).
+
+        With `active`, the worst lambda - mu candidates get the tutorial's negative weights
+        ([1], eq. 53): the raw log weights of their ranks summing to -1, scaled by the least of
+        alpha_mu^- = 1 + c1 / cmu (C decays no faster than without them), alpha_mueff^- = 1 +
+        2 mueff^- / (mueff + 2), and alpha_posdef^- = (1 - c1 - cmu) / (n cmu), which keeps C
+        positive-definite as `_update` scales their steps to a Mahalanobis norm of sqrt(n).
+        """
         lam = default_lambda(n, pop_size)
         mu = lam // 2
         raw = math.log((lam + 1) / 2) - np.log(np.arange(1, mu + 1))
         weights = raw / raw.sum()
         mueff = float(1 / np.sum(weights**2))
-        c1 = 2 / ((n + 1.3) ** 2 + mueff)
-        cmu = min(1 - c1, 2 * (mueff - 2 + 1 / mueff) / ((n + 2) ** 2 + mueff))
+        if active:  # pycma's: c1 smaller for lambda < 6, the rank-mu offset 1/4
+            c1 = min(1, lam / 6) * 2 / ((n + 1.3) ** 2 + mueff)
+            cmu = min(1 - c1, 2 * (0.25 + mueff - 2 + 1 / mueff) / ((n + 2) ** 2 + mueff))
+        else:
+            c1 = 2 / ((n + 1.3) ** 2 + mueff)
+            cmu = min(1 - c1, 2 * (mueff - 2 + 1 / mueff) / ((n + 2) ** 2 + mueff))
         if diagonal:
             c1 = min(1.0, c1 * (n + 2) / 3)
             cmu = min(1 - c1, cmu * (n + 2) / 3)
+        negative, weight_sum = np.zeros(0), 1.0
+        if active:
+            # the middle rank of an odd lambda has raw weight 0: clipped, against rounding
+            raw_negative = np.minimum(
+                0.0, math.log((lam + 1) / 2) - np.log(np.arange(mu + 1, lam + 1))
+            )
+            negative = raw_negative / -raw_negative.sum()  # sums to -1
+            mueff_negative = 1 / np.sum(negative**2)
+            scale = min(
+                1 + c1 / cmu, 1 + 2 * mueff_negative / (mueff + 2), (1 - c1 - cmu) / (n * cmu)
+            )
+            negative = scale * negative
+            weight_sum = float(weights.sum() + negative.sum())
         cs = (mueff + 2) / (n + mueff + 5)
         return cls(
             lam=lam,
             mu=mu,
             weights=weights,
+            negative=negative,
+            weight_sum=weight_sum,
             mueff=mueff,
             cc=(4 + mueff / n) / (n + 4 + 2 * mueff / n),
             cs=cs,
@@ -127,8 +184,9 @@ class Parameters:
 class _FullCovariance:
     """C as a dense matrix, with B and D (C = B diag(D^2) B^T) refreshed every `every` updates."""
 
-    def __init__(self, n: int, every: int) -> None:
+    def __init__(self, n: int, every: int, max_condition: float) -> None:
         self.every = every
+        self.max_condition = max_condition
         self.C = np.eye(n)
         self.B = np.eye(n)
         self.D = np.ones(n)
@@ -142,6 +200,10 @@ class _FullCovariance:
         """C^(-1/2) y, for the step-size path."""
         return self.B @ ((self.B.T @ y) / self.D)
 
+    def squared_norms(self, rows: np.ndarray) -> np.ndarray:
+        """||C^(-1/2) y||^2 for each row y: the squared Mahalanobis norms."""
+        return np.sum(((rows @ self.B) / self.D) ** 2, axis=1)
+
     def update(self, keep: float, coefficients: np.ndarray, rows: np.ndarray) -> None:
         """C <- keep C + sum_i a_i r_i r_i^T, for coefficients a_i and rows r_i."""
         self.C = keep * self.C + (coefficients[:, None] * rows).T @ rows
@@ -149,6 +211,10 @@ class _FullCovariance:
         if self.age >= self.every:
             self.C = (self.C + self.C.T) / 2  # exactly symmetric, against rounding drift
             eigenvalues, self.B = np.linalg.eigh(self.C)
+            shift = eigenvalues[-1] / self.max_condition - eigenvalues[0]
+            if shift > 0:  # C + shift I: the same eigenvectors, its condition max_condition
+                self.C[np.diag_indices(len(self.D))] += shift
+                eigenvalues = eigenvalues + shift
             self.D = np.sqrt(eigenvalues)
             self.age = 0
 
@@ -181,7 +247,8 @@ class _FullCovariance:
 class _DiagonalCovariance:
     """C as the vector of its diagonal (sep-CMA-ES); D = sqrt(C) are the axis scales."""
 
-    def __init__(self, n: int) -> None:
+    def __init__(self, n: int, max_condition: float) -> None:
+        self.max_condition = max_condition
         self.C = np.ones(n)
         self.D = np.ones(n)
 
@@ -193,9 +260,16 @@ class _DiagonalCovariance:
         """C^(-1/2) y, for the step-size path."""
         return y / self.D
 
+    def squared_norms(self, rows: np.ndarray) -> np.ndarray:
+        """||C^(-1/2) y||^2 for each row y: the squared Mahalanobis norms."""
+        return np.sum((rows / self.D) ** 2, axis=1)
+
     def update(self, keep: float, coefficients: np.ndarray, rows: np.ndarray) -> None:
         """The diagonal of the full update: C <- keep C + sum_i a_i r_i^2."""
         self.C = keep * self.C + coefficients @ rows**2
+        shift = self.C.max() / self.max_condition - self.C.min()
+        if shift > 0:  # the same limit on C's condition as the full C's
+            self.C = self.C + shift
         self.D = np.sqrt(self.C)
 
     def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -209,7 +283,7 @@ class _DiagonalCovariance:
 
 
 class CMAES(Algorithm[CMAESSettings]):
-    """CMA-ES [1] or sep-CMA-ES [2]: the mean is the policy, the candidates explore around it."""
+    """CMA-ES [1] (active [2]) or sep-CMA-ES [3]: the mean is the policy, the candidates explore around it."""
 
     name = "cma-es"
     Settings = CMAESSettings
@@ -235,11 +309,14 @@ class CMAES(Algorithm[CMAESSettings]):
         self.full = settings.covariance == "full" or (
             settings.covariance == "auto" and n <= FULL_MAX_PARAMS
         )
-        self.params = p = Parameters.default(n, settings.pop_size, diagonal=not self.full)
+        self.params = p = Parameters.default(
+            n, settings.pop_size, diagonal=not self.full, active=settings.active
+        )
+        max_condition = MAX_CONDITION if settings.active else math.inf
         self.cov: _FullCovariance | _DiagonalCovariance = (
-            _FullCovariance(n, max(1, math.ceil(1 / (10 * n * (p.c1 + p.cmu)))))
+            _FullCovariance(n, max(1, math.ceil(1 / (10 * n * (p.c1 + p.cmu)))), max_condition)
             if self.full
-            else _DiagonalCovariance(n)
+            else _DiagonalCovariance(n, max_condition)
         )
         self.mean = rng.normal(0.0, settings.init_std, n)
         self.sigma = float(settings.sigma)
@@ -271,13 +348,13 @@ class CMAES(Algorithm[CMAESSettings]):
         fitness = np.asarray(fitness, dtype=np.float64)
         key = np.where(np.isnan(fitness), -np.inf, fitness)
         if key.max() > key.min():
-            self._update(ranking(fitness)[: self.params.mu])
+            self._update(ranking(fitness))
         self._sample()
 
-    def _update(self, best: np.ndarray) -> None:
-        """One generation of [1] (its Appendix A), from the indices of the best mu, best first."""
+    def _update(self, order: np.ndarray) -> None:
+        """One generation of [1] (its Appendix A), from the candidates' indices, best first."""
         p, n = self.params, len(self.mean)
-        steps = self.steps[best]  # the mu selected y_k, best first
+        steps = self.steps[order[: p.mu]]  # the mu selected y_k, best first
         step = p.weights @ steps  # y_w = (m' - m) / sigma
         self.mean = self.mean + self.sigma * step
         whitened = self.cov.whiten(step)
@@ -287,10 +364,16 @@ class CMAES(Algorithm[CMAESSettings]):
         ps_unbiased = ps_norm / math.sqrt(1 - (1 - p.cs) ** (2 * self.updates))
         h_sigma = float(ps_unbiased < (1.4 + 2 / (n + 1)) * p.chi_n)
         self.pc = (1 - p.cc) * self.pc + h_sigma * math.sqrt(p.cc * (2 - p.cc) * p.mueff) * step
-        # sum(weights) = 1; while h_sigma stalls p_c, c1 makes up for the variance it lacks
-        keep = 1 - p.c1 - p.cmu + (1 - h_sigma) * p.c1 * p.cc * (2 - p.cc)
+        # while h_sigma stalls p_c, c1 makes up for the variance it lacks
+        keep = 1 - p.c1 - p.cmu * p.weight_sum + (1 - h_sigma) * p.c1 * p.cc * (2 - p.cc)
         coefficients = np.concatenate(([p.c1], p.cmu * p.weights))  # rank-one, then rank-mu
-        self.cov.update(keep, coefficients, np.vstack([self.pc, steps]))
+        rows = np.vstack([self.pc, steps])
+        if len(p.negative):  # active: the worst steps, scaled to a Mahalanobis norm of sqrt(n)
+            worst = self.steps[order[p.mu :]]
+            norms = self.cov.squared_norms(worst)
+            coefficients = np.concatenate((coefficients, p.cmu * p.negative * n / norms))
+            rows = np.vstack([rows, worst])
+        self.cov.update(keep, coefficients, rows)
         self.sigma *= math.exp(min(1.0, p.cs / p.damps * (ps_norm / p.chi_n - 1)))
 
     def state(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

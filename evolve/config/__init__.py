@@ -17,7 +17,7 @@ if TYPE_CHECKING:
     from evolve.config.resolution import resolve
     from evolve.config.sources import Sources, load_source, parse_assignment, read_toml
     from evolve.config.toml import dumps
-    from evolve.config.validation import Config, build, load_file
+    from evolve.config.validation import Config, build, load_file, saved_sources
 
 _EXPORTS = {
     "Config": "validation",
@@ -30,6 +30,7 @@ _EXPORTS = {
     "preset_names": "presets",
     "read_toml": "sources",
     "resolve": "resolution",
+    "saved_sources": "validation",
 }
 
 
@@ -53,4 +54,5 @@ __all__ = [
     "preset_names",
     "read_toml",
     "resolve",
+    "saved_sources",
 ]

@@ -31,6 +31,7 @@ def setting(
     choices: tuple[str, ...] | None = None,
     allow_inf: bool = False,
     selected_only: bool = False,
+    before: Any = None,
     doc: str = "",
 ) -> Any:
     """A dataclass field carrying its validation rules.
@@ -44,6 +45,9 @@ def setting(
         allow_inf: whether +-inf is a valid float.
         selected_only: in an algorithm's section, a value other than the default is an error
             unless that algorithm is the one selected (e.g. `neat.config_file`).
+        before: for a key added with a default that changes results, the value that repeats
+            what runs made before it existed did: a run's `config.toml` lacking the key means
+            it (`validation.saved_sources`), so that old runs resume exactly. None: the default.
         doc: a short description of the key.
 
     """
@@ -54,6 +58,7 @@ def setting(
         choices=choices,
         allow_inf=allow_inf,
         selected_only=selected_only,
+        before=before,
         doc=doc,
     )
     if isinstance(default, (dict, list)):
@@ -72,6 +77,7 @@ def rules(
     choices: tuple[str, ...] | None = None,
     allow_inf: bool = False,
     selected_only: bool = False,
+    before: Any = None,
     doc: str = "",
 ) -> dict[str, Any]:
     """The validation rules of a field (see `setting`), as `coerce` reads them."""
@@ -82,6 +88,7 @@ def rules(
         "choices": choices,
         "allow_inf": allow_inf,
         "selected_only": selected_only,
+        "before": before,
         "doc": doc,
     }
 

@@ -144,11 +144,29 @@ def sections() -> dict[str, type[Any]]:
     return {**COMMON, **{name: cls.Settings for name, cls in algorithms().items()}}
 
 
-def load_file(path: Path) -> Config:
-    """A config from a TOML file alone (a run's `config.toml`)."""
+def saved_sources(path: Path) -> Sources:
+    """A run's `config.toml` as sources; a key a section of it lacks means the key's `before`.
+
+    A run's `config.toml` writes every key out, so a key it lacks was added after the run was
+    made; where that key declares the value that repeats what runs did before it (`setting`'s
+    `before`, e.g. `cma-es.active = false`), the run gets that value, not the new default, and
+    resumes exactly as it would have before.
+    """
+    table = read_toml(path)
     sources = Sources()
-    sources.add_table(read_toml(path), str(path))
-    return build(sources)
+    sources.add_table(table, str(path))
+    known = sections()
+    for name, body in table.items():
+        for f in dataclasses.fields(known[name]) if name in known else ():
+            before = f.metadata.get("before")
+            if before is not None and f.name not in body:
+                sources.set(name, f.name, before, f"{path} (made before {name}.{f.name} existed)")
+    return sources
+
+
+def load_file(path: Path) -> Config:
+    """A config from a TOML file alone (a run's `config.toml`: see `saved_sources`)."""
+    return build(saved_sources(path))
 
 
 def selected_only_problems(config: Config, sources: Sources | None) -> None:

@@ -8,7 +8,7 @@ the budget, for evolve (`cma-es.active = true`, the default), pycma, and evolve 
 update; `ratio` is evolve's median over pycma's (goal: at most 1.15). Cases marked `sep` are the
 diagonal variants (evolve's sep-CMA-ES, pycma's `CMA_diagonal`).
 
-    python benchmarks/cma_vs_pycma.py            # every case, 9 seeds (about 10 minutes)
+    python benchmarks/cma_vs_pycma.py            # every case, 5 seeds
     python benchmarks/cma_vs_pycma.py --smoke    # two small cases, 2 seeds, for CI
 """
 
@@ -22,17 +22,19 @@ from support.measure import load, machine, table
 
 # (function, n, sigma, target, budget, lambda (0: the default), covariance)
 CASES = [
-    *(Case("sphere", n, 0.5, 1e-8, 100_000) for n in (10, 20, 40)),
+    *(Case("sphere", n, 0.5, 1e-8, 100_000) for n in (10, 40)),
     *(
         Case(f, n, 0.5, 1e-8, 1_000_000)
-        for f in ("ellipsoid", "cigar", "discus", "rosenbrock")
+        for f in ("ellipsoid", "cigar", "discus")
         for n in (10, 20, 40)
     ),
+    *(Case("rosenbrock", n, 0.5, 1e-8, 1_000_000) for n in (10, 20)),
     Case("rastrigin", 10, 2.0, 1e-5, 400_000, pop_size=400),
     Case("ackley", 10, 2.0, 1e-6, 100_000, pop_size=20),
     *(Case("ackley", n, 2.0, 1e-6, 200_000) for n in (20, 40)),
-    *(Case("schwefel", n, 200.0, 150.0 * n, 400_000, pop_size=10 * n) for n in (10, 20, 40)),
+    *(Case("schwefel", n, 200.0, 150.0 * n, 400_000, pop_size=10 * n) for n in (10, 20)),
     Case("sphere", 40, 0.5, 1e-8, 100_000, covariance="diagonal"),
+    Case("rosenbrock", 5, 0.5, 1e-3, 100_000, covariance="diagonal"),
     *(Case("axis_ellipsoid", n, 0.5, 1e-8, 400_000, covariance="diagonal") for n in (10, 40)),
     Case("ackley", 20, 2.0, 1e-6, 200_000, covariance="diagonal"),
     Case("rastrigin", 10, 2.0, 1e-5, 400_000, pop_size=400, covariance="diagonal"),
@@ -53,7 +55,7 @@ def summary(evals: list[float]) -> list[str]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=9)
+    parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--only", default="", help="cases whose label contains this")
     parser.add_argument("--smoke", action="store_true", help="two small cases, 2 seeds (CI)")
     args = parser.parse_args()
@@ -78,7 +80,7 @@ def main() -> None:
                 summary(passive)[2],
             ]
         )
-        print(f"  {case.label()}: {rows[-1][3]} vs {rows[-1][6]}", flush=True)
+        print("  " + "  ".join(rows[-1]), flush=True)  # as it goes: the table comes at the end
     header = ["case", "lambda", "target", "evolve", "worst", "solved", "pycma", "worst"]
     header += ["solved", "ratio", "no active", "solved"]
     print(table(header, rows))

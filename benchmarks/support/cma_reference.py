@@ -8,6 +8,10 @@ coordinate system favours a diagonal covariance, and have their optimum at `OPTI
 evolve's candidates are evaluated in float64 (`mean + sigma * steps`, what its `tell` learns
 from), not as the float32 that policies get, so that the comparison is of the algorithms alone.
 
+Both run on one BLAS thread: at these sizes a second one only waits for the first, and on a
+loaded machine far longer (200 generations at n = 40 took 9 s with OpenBLAS's 2 threads, 0.6 s
+with 1, on this project's 2 cores at load 10).
+
 `tests/test_cma_es.py` runs small cases of these; `benchmarks/cma_vs_pycma.py` the table.
 """
 
@@ -18,6 +22,7 @@ from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from evolve.algorithms.cma_es import CMAES, CMAESSettings
 
@@ -143,6 +148,7 @@ class Case:
         return f"{self.function}-{self.n}{pop}{sep}"
 
 
+@threadpool_limits.wrap(limits=1, user_api="blas")
 def evolve_evals(case: Case, seed: int, **settings: Any) -> float:
     """Evaluations until a candidate of evolve's CMA-ES reaches the target (inf if not in budget)."""
     f = FUNCTIONS[case.function]
@@ -163,6 +169,7 @@ def evolve_evals(case: Case, seed: int, **settings: Any) -> float:
     return math.inf
 
 
+@threadpool_limits.wrap(limits=1, user_api="blas")
 def pycma_evals(case: Case, seed: int, **options: Any) -> float:
     """The same for pycma (its defaults, active CMA included), its stops disabled."""
     import cma  # a test-only dependency

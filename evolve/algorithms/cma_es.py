@@ -15,8 +15,9 @@ its diagonal. With `active` the learning rates are pycma's (c1 smaller for lambd
 its rank-mu offset 1/4: `cma/options_parameters.py`); without it, they are the tutorial's and
 there are no negative weights, exactly evolve's CMA-ES before the key existed (a run made then
 resumes with `active = false`). Measured against pycma (`benchmarks/cma_vs_pycma.py`,
-docs/algorithms.md) the active update takes 40-50% fewer evaluations on the discus and 10-30%
-on the rotated ellipsoid. As in pycma, sigma grows by at most a factor e per generation.
+docs/algorithms.md, 10-40 dimensions) the active update halves the evaluations on the rotated
+discus and saves 30% on the rotated ellipsoid, and costs up to 12% on the sphere. As in pycma,
+sigma grows by at most a factor e per generation.
 C = B diag(D^2) B^T is decomposed lazily, once every ceil(1 / (10 n (c1 + cmu))) updates as in
 [1] and pycma, so that sampling stays O(n^2) per candidate; in between, the last B and D are used.
 

@@ -24,8 +24,9 @@ C = B diag(D^2) B^T is decomposed lazily, once every ceil(1 / (10 n (c1 + cmu)))
 The diagonal variant is sep-CMA-ES [3]: C is kept diagonal, which costs O(n) per candidate and
 suits neural-network policies with thousands of weights, and, as there are only n variances to
 learn, c1 and cmu are multiplied by (n + 2) / 3 (c1 at most 1, cmu at most 1 - c1). It takes the
-active update too (the diagonal of the full one), which measured as good or better on the axis-
-parallel ellipsoid, the sphere, Ackley and Rastrigin. (pycma's `CMA_diagonal` uses learning
+active update too (the diagonal of the full one), which measured better on the axis-parallel
+ellipsoid (by 17-18%), the same on the sphere, Ackley and Rastrigin, and 12% worse on the 5-D
+Rosenbrock. (pycma's `CMA_diagonal` uses learning
 rates of its own, of about the same size, and a multiplicative update of the variances.)
 
 `covariance = "auto"` takes full C up to FULL_MAX_PARAMS = 500 parameters, diagonal above.

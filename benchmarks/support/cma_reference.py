@@ -150,7 +150,7 @@ class Case:
 
 @threadpool_limits.wrap(limits=1, user_api="blas")
 def evolve_evals(case: Case, seed: int, **settings: Any) -> float:
-    """Evaluations until a candidate of evolve's CMA-ES reaches the target (inf if not in budget)."""
+    """Evaluations until a candidate of evolve's CMA-ES reaches the target (inf: not in budget)."""
     f = FUNCTIONS[case.function]
     algo = CMAES(
         CMAESSettings(

@@ -26,8 +26,8 @@ suits neural-network policies with thousands of weights, and, as there are only 
 learn, c1 and cmu are multiplied by (n + 2) / 3 (c1 at most 1, cmu at most 1 - c1). It takes the
 active update too (the diagonal of the full one), which measured better on the axis-parallel
 ellipsoid (by 17-18%), the same on the sphere, Ackley and Rastrigin, and 12% worse on the 5-D
-Rosenbrock. (pycma's `CMA_diagonal` uses learning
-rates of its own, of about the same size, and a multiplicative update of the variances.)
+Rosenbrock. (pycma's `CMA_diagonal` uses learning rates of its own, of about the same size,
+and a multiplicative update of the variances.)
 
 `covariance = "auto"` takes full C up to FULL_MAX_PARAMS = 500 parameters, diagonal above.
 Measured on this project's 2-core machine (numpy, OpenBLAS), one `tell` (the update and the next
@@ -38,10 +38,10 @@ diagonal 1.3-1.7 ms. Full C also learns slowly at that size (cmu ~ 2 mu_eff / n^
 
 evolve maximises fitness and CMA-ES minimises, so candidates are ranked by descending fitness
 (the order of ascending -fitness), failed (NaN) ones last (`shaping.ranking`), where the active
-update counts them among the worst. A generation that
-ranks nothing (all failed, or all equal, as when every candidate reaches an env's maximum return)
-teaches nothing: the distribution is kept and a new one is sampled. Learning from such ties would
-select at random, a random walk in which C slowly degenerates (pycma stops on flat fitness).
+update counts them among the worst. A generation that ranks nothing (all failed, or all equal,
+as when every candidate reaches an env's maximum return) teaches nothing: the distribution is
+kept and a new one is sampled. Learning from such ties would select at random, a random walk in
+which C slowly degenerates (pycma stops on flat fitness).
 
 [1] N. Hansen, "The CMA Evolution Strategy: A Tutorial", arXiv:1604.00772, 2016.
 [2] G. A. Jastrebski and D. V. Arnold, "Improving Evolution Strategies through Active Covariance
@@ -285,7 +285,7 @@ class _DiagonalCovariance:
 
 
 class CMAES(Algorithm[CMAESSettings]):
-    """CMA-ES [1] (active [2]) or sep-CMA-ES [3]: the mean is the policy, the candidates explore around it."""
+    """CMA-ES [1] (active [2]) or sep-CMA-ES [3]: the mean is the policy, candidates explore."""
 
     name = "cma-es"
     Settings = CMAESSettings

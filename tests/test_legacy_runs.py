@@ -1,5 +1,7 @@
 """Runs saved by the flat-layout code (commit 48d011a) load, evaluate and resume identically.
 
+So does a CMA-ES run of evolve 0.2 (commit 5f64526), made before `cma-es.active` existed.
+
 Identically means bit for bit, which holds only between machines whose numerical kernels agree
 (`evolve.core.machine`): `expected.json` lists the machines its numbers were verified on
 (`verified_on`). Elsewhere the tests still load, evaluate and resume every run, and skip only the
@@ -23,9 +25,9 @@ RUNS = sorted(name for name in EXPECTED if name != "verified_on")
 KEYS = machine.keys_for("gymnasium.envs.classic_control")  # what these runs' results depend on
 
 
-def unless_verified_here() -> None:
+def unless_verified_here(verified_on: list[dict] = EXPECTED["verified_on"]) -> None:
     """Skip the bit-identity part where this machine is none of those the numbers hold on."""
-    differences = [machine.differences(m, keys=KEYS) for m in EXPECTED["verified_on"]]
+    differences = [machine.differences(m, keys=KEYS) for m in verified_on]
     if all(differences):
         closest = min(differences, key=len)
         pytest.skip(f"bit-identity holds on the verified machines only; here {'; '.join(closest)}")
@@ -67,3 +69,19 @@ def test_a_legacy_run_resumes_to_the_same_history_and_champion(legacy, name):
     assert resumed == EXPECTED[name]["resumed_history"]
     champion = as_saved_then((legacy / name / "champion.evolve").read_bytes())
     assert hashlib.sha256(champion).hexdigest() == EXPECTED[name]["resumed_champion_sha256"]
+
+
+SAVED_0_2 = Path(__file__).parent / "data" / "runs-0.2"  # made by evolve 0.2 (its README)
+
+
+def test_a_cma_es_run_made_before_active_existed_resumes_as_it_was_made(tmp_path):
+    expected = json.loads((SAVED_0_2 / "expected.json").read_text())
+    run_dir = shutil.copytree(SAVED_0_2 / "cma-es-cartpole", tmp_path / "cma-es-cartpole")
+    assert "active" not in (run_dir / "config.toml").read_text()
+    assert evolve.load_run(run_dir).config.algorithm.active is False
+    evolve.resume(run_dir, generations=4)
+    assert "active = false" in (run_dir / "config.toml").read_text()
+    resumed, saved = history(run_dir), expected["cma-es-cartpole"]["resumed_history"]
+    assert resumed[:3] == saved[:3] and len(resumed) == 5  # the header and the saved generations
+    unless_verified_here(expected["verified_on"])
+    assert resumed == saved

@@ -114,6 +114,7 @@ class EvaluationSection:
     starts: str = setting(
         "shared",
         choices=STARTS,
+        before="shared",
         doc="which candidates share episode starts: all, each mirrored pair, or none "
         "(default: the algorithm's)",
     )

@@ -167,23 +167,28 @@ def sections() -> dict[str, type[Any]]:
     return {**COMMON, **{name: cls.Settings for name, cls in algorithms().items()}}
 
 
-#: Keys added since runs were first saved, with the value every run saved without them played
-#: (a saved run reads as it was made, whatever its algorithm's default is now).
-ADDED_SINCE_SAVED = {("evaluation", "starts"): "shared"}
-
-
 def saved_sources(path: Path) -> Sources:
-    """The sources of a run's `config.toml`, and the value of each key it predates."""
+    """A run's `config.toml` as sources; a key a section of it lacks means the key's `before`.
+
+    A run's `config.toml` writes every key out, so a key it lacks was added after the run was
+    made; where that key declares the value that repeats what runs did before it (`setting`'s
+    `before`, e.g. `cma-es.active = false`), the run gets that value, not the new default, and
+    resumes exactly as it would have before.
+    """
+    table = read_toml(path)
     sources = Sources()
-    sources.add_table(read_toml(path), str(path))
-    for (section, key), value in ADDED_SINCE_SAVED.items():
-        if (section, key) not in sources.values:
-            sources.set(section, key, value, f"{path} (saved before {section}.{key} existed)")
+    sources.add_table(table, str(path))
+    known = sections()
+    for name, body in table.items():
+        for f in dataclasses.fields(known[name]) if name in known else ():
+            before = f.metadata.get("before")
+            if before is not None and f.name not in body:
+                sources.set(name, f.name, before, f"{path} (made before {name}.{f.name} existed)")
     return sources
 
 
 def load_file(path: Path) -> Config:
-    """A config from a run's `config.toml` alone."""
+    """A config from a TOML file alone (a run's `config.toml`: see `saved_sources`)."""
     return build(saved_sources(path))
 
 

@@ -20,12 +20,19 @@ seeds of every arm the same.
     python benchmarks/solves.py --smoke
 
 With `--keep DIR` the runs stay in DIR as `PRESET-ALGO-sSEED`, for `evolve plot --dir DIR`.
+With `--zoo DIR`, each algorithm's solved run with the best final held-out return is copied to
+DIR/PRESET (DIR/PRESET-ALGO for an algorithm other than the preset's), without its checkpoints:
+its config, history and champion, for `evolve evaluate --dir DIR NAME` and `evolve replay`.
+
+    python benchmarks/solves.py mountaincarcontinuous --seeds 20 --workers 1 --zoo zoo
 """
 
 import argparse
+import shutil
 import statistics
 import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,9 +41,25 @@ from support.measure import load, machine, table
 import evolve
 from evolve.config.sources import parse_assignment
 
+#: What a run of the zoo keeps of its directory: enough to evaluate and replay its champion.
+ZOO_FILES = ("config.toml", "history.csv", "champion.evolve")
+
+
+def to_zoo(run_dir: Path, destination: Path) -> None:
+    """Copy a run's config, history and champion (not its checkpoints) to `destination`."""
+    if destination.exists():
+        shutil.rmtree(destination)
+    destination.mkdir(parents=True)
+    for name in ZOO_FILES:
+        shutil.copy2(run_dir / name, destination / name)
+
 
 def one_run(
-    preset: str, overrides: dict[str, Any], minutes: float, keep: str | None
+    preset: str,
+    overrides: dict[str, Any],
+    minutes: float,
+    keep: str | None,
+    zoo: Path | None = None,
 ) -> dict[str, Any]:
     """Run the preset once (in `keep`, or a temporary directory); what the table needs of it."""
     cfg = evolve.make_config(preset, overrides)
@@ -48,6 +71,8 @@ def one_run(
     name = f"{preset}-{cfg.run.algorithm}-s{cfg.run.seed}"
     with tempfile.TemporaryDirectory() as directory:
         run = evolve.run(cfg, name=name, directory=keep or directory, reporters=[in_time])
+        if zoo is not None and run.outcome is not None and run.outcome.solved:
+            to_zoo(run.path, zoo / f"{name}.candidate")
     outcome = run.outcome
     if outcome is None:
         raise RuntimeError("evolve.run returned no outcome")
@@ -63,6 +88,18 @@ def one_run(
         "best": float(held.max()) if held.size else float("nan"),
         "reason": outcome.reason,
     }
+
+
+def keep_best(zoo: Path, runs: list[dict[str, Any]], name: str) -> None:
+    """Keep the solved run with the best final held-out return as zoo/NAME; drop the others."""
+    solved = [r for r in runs if r["solved"]]
+    if solved:
+        best = max(solved, key=lambda r: r["last"])
+        if (zoo / name).exists():
+            shutil.rmtree(zoo / name)
+        (zoo / f"{best['name']}.candidate").rename(zoo / name)
+    for r in solved:
+        shutil.rmtree(zoo / f"{r['name']}.candidate", ignore_errors=True)
 
 
 def median_of(runs: list[dict[str, Any]], key: str, fmt: str) -> str:
@@ -84,6 +121,7 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--vary", metavar="KEY=A,B", help="an arm per value of KEY, per algorithm")
     parser.add_argument("--keep", metavar="DIR", help="keep the runs in DIR (for `evolve plot`)")
+    parser.add_argument("--zoo", metavar="DIR", help="copy each algorithm's best solved run to DIR")
     parser.add_argument("--smoke", action="store_true", help="tiny budget (CI)")
     args = parser.parse_args()
     overrides: dict[str, Any] = {"evaluation.workers": args.workers}
@@ -93,7 +131,9 @@ def main() -> None:
     if args.smoke:
         args.preset, args.seeds = "cartpole", 1
         overrides |= {"run.generations": 2, "run.eval_episodes": 2, "env.max_episode_steps": 20}
-    algos = (args.algos or evolve.make_config(args.preset).run.algorithm).split(",")
+    own = evolve.make_config(args.preset).run.algorithm
+    algos = (args.algos or own).split(",")
+    zoo = Path(args.zoo) if args.zoo else None
     varied: list[tuple[str, dict[str, Any]]] = [("", {})]
     if args.vary:
         key, _, values = args.vary.partition("=")
@@ -106,7 +146,8 @@ def main() -> None:
         runs = []
         for seed in range(args.seeds):
             run_overrides = {**overrides, **values, "run.algorithm": algo, "run.seed": seed}
-            r = one_run(args.preset, run_overrides, args.minutes, args.keep)
+            r = one_run(args.preset, run_overrides, args.minutes, args.keep, zoo)
+            r["name"] = f"{args.preset}-{algo}-s{seed}"
             runs.append(r)
             rows.append(
                 [
@@ -121,6 +162,8 @@ def main() -> None:
                     f"{r['best']:.1f}",
                 ]
             )
+        if zoo is not None:
+            keep_best(zoo, runs, args.preset if algo == own else f"{args.preset}-{algo}")
         last = np.array([r["last"] for r in runs])
         summary.append(
             [

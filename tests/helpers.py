@@ -266,3 +266,29 @@ SLEEPY = [
 def sleepy(marker: object, *more: str) -> list[str]:
     """The `SLEEPY` run's arguments, sleeping while `marker` exists, then `more`."""
     return [*SLEEPY, *more, "--set", f"env.kwargs.marker='{marker}'"]
+
+
+def told_run(overrides: Mapping[str, object], directory: Path) -> tuple[list, object]:
+    """Run random search under the name `recorder` with `overrides`; what each `tell` was given.
+
+    Returns the list of `(fitness, evaluation)` pairs, one per generation, and the run.
+    """
+    import evolve
+    from evolve.core.registry import ALGORITHMS
+
+    told: list = []
+
+    class Recorder(ALGORITHMS["random"]):  # type: ignore[misc]
+        name = "recorder"
+
+        def tell(self, fitness, evaluation=None):
+            told.append((fitness.copy(), evaluation))
+            super().tell(fitness, evaluation)
+
+    evolve.register(Recorder)
+    try:
+        cfg = evolve.make_config(None, {"run.algorithm": "recorder", **overrides})
+        run = evolve.run(cfg, name="recorder", directory=directory)
+    finally:
+        ALGORITHMS.unregister("recorder")
+    return told, run

@@ -3,11 +3,10 @@
 import fake_envs  # noqa: F401  (registers the test envs)
 import numpy as np
 import pytest
-from helpers import outcome, setup_for
+from helpers import outcome, setup_for, told_run
 
 import evolve
 from evolve.core import checkpoint, selected, starts, store
-from evolve.core.registry import ALGORITHMS
 from evolve.envs.lockstep import open_lockstep
 from evolve.evaluation import Evaluator, PlayOptions
 from evolve.evaluation.rollout import play
@@ -230,32 +229,17 @@ def test_a_normalising_champion_replays_its_training_fitness_with_its_saved_filt
 
 
 def test_the_reward_shift_changes_what_the_algorithm_learns_not_the_history(tmp_path):
-    told = {}
-
-    class Recorder(ALGORITHMS["random"]):  # type: ignore[misc]
-        name = "recorder"
-
-        def tell(self, fitness, evaluation=None):
-            told.setdefault(
-                len(told), (fitness.copy(), evaluation.fitness.copy(), evaluation.lengths)
-            )
-            super().tell(fitness, evaluation)
-
-    evolve.register(Recorder)
-    try:
-        overrides = {
-            "run.algorithm": "recorder",
-            "recorder.pop_size": 5,
-            "env.id": "CartPole-v1",
-            "run.generations": 2,
-            "run.target": float("inf"),
-            "evaluation.reward_shift": 1.0,
-            "evaluation.backend": "serial",
-        }
-        run = evolve.run(evolve.make_config(None, overrides), name="shift", directory=tmp_path)
-    finally:
-        ALGORITHMS.unregister("recorder")
-    learned, fitness, lengths = told[0]
+    overrides = {
+        "recorder.pop_size": 5,
+        "env.id": "CartPole-v1",
+        "run.generations": 2,
+        "run.target": float("inf"),
+        "evaluation.reward_shift": 1.0,
+        "evaluation.backend": "serial",
+    }
+    told, run = told_run(overrides, tmp_path)
+    learned, evaluation = told[0]
+    fitness, lengths = evaluation.fitness, evaluation.lengths
     # CartPole's reward is 1 per step: shifted by 1, every return the algorithm sees is 0
     assert np.array_equal(learned, fitness - lengths.mean(axis=1)) and not learned.any()
     assert run.history["best"][0] == fitness.max() > 0  # the history keeps the env's returns

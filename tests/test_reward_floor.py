@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
-from helpers import setup_for, usage_error
+from helpers import setup_for, told_run, usage_error
 
 import evolve
-from evolve.core.registry import ALGORITHMS
 from evolve.envs.lockstep import open_lockstep
 from evolve.evaluation import Evaluator, PlayOptions
 from evolve.evaluation.rollout import play
@@ -56,32 +55,18 @@ def test_the_evaluator_averages_the_floored_returns_over_chunks_and_workers():
 
 
 def test_the_algorithm_learns_the_floored_and_shifted_fitness_the_history_keeps_the_envs(tmp_path):
-    told = []
-
-    class Recorder(ALGORITHMS["random"]):  # type: ignore[misc]
-        name = "floor-recorder"
-
-        def tell(self, fitness, evaluation=None):
-            told.append((fitness.copy(), evaluation))
-            super().tell(fitness, evaluation)
-
-    evolve.register(Recorder)
-    try:
-        overrides = {
-            "run.algorithm": "floor-recorder",
-            "floor-recorder.pop_size": 4,
-            "env.id": "Pendulum-v1",
-            "env.max_episode_steps": 20,
-            "run.generations": 2,
-            "run.target": float("inf"),
-            "evaluation.episodes": 2,
-            "evaluation.reward_floor": FLOOR,
-            "evaluation.reward_shift": 0.5,
-            "evaluation.backend": "serial",
-        }
-        run = evolve.run(evolve.make_config(None, overrides), name="floor", directory=tmp_path)
-    finally:
-        ALGORITHMS.unregister("floor-recorder")
+    overrides = {
+        "recorder.pop_size": 4,
+        "env.id": "Pendulum-v1",
+        "env.max_episode_steps": 20,
+        "run.generations": 2,
+        "run.target": float("inf"),
+        "evaluation.episodes": 2,
+        "evaluation.reward_floor": FLOOR,
+        "evaluation.reward_shift": 0.5,
+        "evaluation.backend": "serial",
+    }
+    told, run = told_run(overrides, tmp_path)
     learned, evaluation = told[0]
     assert evaluation.learned is not None
     assert np.array_equal(learned, evaluation.learned - 0.5 * evaluation.lengths.mean(axis=1))

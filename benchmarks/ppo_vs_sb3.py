@@ -5,16 +5,17 @@ settings, with `run.algorithm = "ppo"`) through `evolve.run` on `--workers` proc
 `--sb3-python PATH` (a Python that has SB3: never evolve's dependency, see docs/comparing.md),
 `support/sb3_ppo.py` runs SB3's PPO in that interpreter with the same hyperparameters, read from
 the same config (`sb3_hyperparameters`), on one process of `--sb3-threads` torch threads. Both
-evaluate the current policy every `--eval-every` training env steps (after the update that
-passes the mark) on `--eval-episodes` fresh episodes, greedily, on observations normalised by
-the training statistics; SB3 first plays `--screen-episodes` of them and the rest only if those
-reach the threshold, which saves its evaluations time and changes nothing counted. A run stops
-at the first evaluation whose mean reaches the threshold, or after the env's budget:
+evaluate the current policy each time another `--eval-every` training env steps have passed (the
+env's interval below; checked after each update) on `--eval-episodes` fresh episodes, greedily,
+on observations normalised by the training statistics; SB3 first plays `--screen-episodes` of
+them and the rest only if those reach the threshold, which saves its evaluations time (its
+curve's points below the threshold are means of the screen). A run stops at the first
+evaluation whose mean reaches the threshold, or after the env's budget, with a last evaluation:
 
-- `cartpole` (CartPole-v1): threshold 475 (the env's), 100k env steps;
-- `lunarlander` (LunarLander-v3): threshold 200 (the env's), 1M env steps;
-- `halfcheetah`, `hopper`, `walker2d` (v5): no threshold, 1M env steps, the last evaluation's
-  return set beside CleanRL's PPO at 1M steps (MuJoCo v4, mean of its 3 seeds).
+- `cartpole` (CartPole-v1): threshold 475 (the env's), 100k env steps, every 5k;
+- `lunarlander` (LunarLander-v3): threshold 200 (the env's), 1M env steps, every 20k;
+- `halfcheetah`, `hopper`, `walker2d` (v5): no threshold, 1M env steps, every 100k, the last
+  evaluation's return set beside CleanRL's PPO at 1M steps (MuJoCo v4, mean of its 3 seeds).
 
 Each run prints a line as it ends: env steps and training seconds to the threshold (held-out
 evaluations excluded on both sides), the last held-out return, and its curve (env steps in
@@ -54,15 +55,16 @@ class Task:
 
     threshold: float | None  # None: run the whole budget
     steps: int
-    reference: str  # what the result is set beside
+    eval_every: int  # training env steps between held-out evaluations
+    goal: str  # issue 24's, set beside the result
 
 
 TASKS = {
-    "cartpole": Task(475.0, 100_000, "solved within 100k env steps"),
-    "lunarlander": Task(200.0, 1_000_000, "SB3 + zoo, seed 0: 720k env steps, 478 s"),
-    "halfcheetah": Task(None, 1_000_000, "CleanRL at 1M steps: 2,906"),
-    "hopper": Task(None, 1_000_000, "CleanRL at 1M steps: 2,052"),
-    "walker2d": Task(None, 1_000_000, "CleanRL at 1M steps: 2,891"),
+    "cartpole": Task(475.0, 100_000, 5_000, "within 100k env steps"),
+    "lunarlander": Task(200.0, 1_000_000, 20_000, "within 1M env steps, under 240 s"),
+    "halfcheetah": Task(None, 1_000_000, 100_000, "CleanRL's 2,906 at 1M steps"),
+    "hopper": Task(None, 1_000_000, 100_000, "CleanRL's 2,052 at 1M steps"),
+    "walker2d": Task(None, 1_000_000, 100_000, "CleanRL's 2,891 at 1M steps"),
 }
 
 
@@ -91,7 +93,7 @@ def evolve_config(preset: str, seed: int, args: argparse.Namespace) -> Config:
         "run.generations": 1_000_000,
         "run.target": math.inf if task.threshold is None else task.threshold,
         "run.eval_every": 0,
-        "run.eval_every_steps": args.eval_every,
+        "run.eval_every_steps": args.eval_every or task.eval_every,
         "run.eval_episodes": args.eval_episodes,
         "run.eval_block": math.gcd(args.eval_episodes, 10),
         "evaluation.workers": args.workers,
@@ -158,7 +160,7 @@ def sb3_run(preset: str, seed: int, args: argparse.Namespace) -> Result:
         f"--steps={cfg.run.max_env_steps}",
         f"--hyperparameters={json.dumps(sb3_hyperparameters(cfg))}",
         f"--threshold={math.inf if task.threshold is None else task.threshold}",
-        f"--eval-every={args.eval_every}",
+        f"--eval-every={cfg.run.eval_every_steps}",
         f"--eval-episodes={args.eval_episodes}",
         f"--screen-episodes={args.screen_episodes}",
         f"--threads={args.sb3_threads}",
@@ -211,7 +213,7 @@ def final_worst(runs: list[Result]) -> str:
 
 def curve_text(curve: list[tuple[int, float]]) -> str:
     """`steps in thousands: return` for each evaluation."""
-    return " ".join(f"{steps / 1000:.0f}k:{value:.0f}" for steps, value in curve)
+    return " ".join(f"{steps / 1000:g}k:{value:.0f}" for steps, value in curve)
 
 
 def parse_arguments() -> argparse.Namespace:
@@ -225,7 +227,9 @@ def parse_arguments() -> argparse.Namespace:
     parser.add_argument("--sb3-threads", type=int, default=1, help="torch threads of SB3")
     parser.add_argument("--workers", type=int, default=2, help="evolve's processes")
     parser.add_argument("--steps", type=int, default=0, help="env-step budget (0: the env's)")
-    parser.add_argument("--eval-every", type=int, default=20_000, help="training env steps")
+    parser.add_argument(
+        "--eval-every", type=int, default=0, help="training env steps (0: the env's)"
+    )
     parser.add_argument("--eval-episodes", type=int, default=100)
     parser.add_argument("--screen-episodes", type=int, default=10, help="SB3's; 0: none")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
@@ -244,6 +248,8 @@ def parse_arguments() -> argparse.Namespace:
         parser.error(f"--arms: expected evolve, sb3 or evolve,sb3, not {','.join(args.arms)!r}")
     if "sb3" in args.arms and args.sb3_python is None:
         parser.error("--arms sb3 needs --sb3-python PATH")
+    if args.sb3_python is not None:
+        check_sb3(args.sb3_python)
     args.overrides = {}
     try:
         for text in args.set:
@@ -254,8 +260,6 @@ def parse_arguments() -> argparse.Namespace:
     except UsageError as error:
         print(f"error: {error}", file=sys.stderr)
         sys.exit(2)
-    if args.sb3_python is not None:
-        check_sb3(args.sb3_python)
     return args
 
 
@@ -293,14 +297,14 @@ def main() -> None:
                     median_worst(runs, "env_steps", ",.0f", whole_budget),
                     median_worst(runs, "seconds", ".1f", whole_budget),
                     final_worst(runs),
-                    TASKS[preset].reference,
+                    TASKS[preset].goal,
                 ]
             )
     print()
     print(table(header, rows))
     print()
     columns = ["env, arm", "reached", "env steps", "training s", "last held-out"]
-    print(table([*columns, "set beside"], summary))
+    print(table([*columns, "goal"], summary))
     print(load())
 
 

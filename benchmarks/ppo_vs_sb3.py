@@ -121,24 +121,34 @@ def evolve_run(preset: str, seed: int, args: argparse.Namespace) -> Result:
 
 
 def sb3_hyperparameters(cfg: Config) -> dict[str, Any]:
-    """The config's PPO settings in SB3's names (`support/sb3_ppo.py`'s `--hyperparameters`)."""
+    """The config's PPO settings in SB3's names (`support/sb3_ppo.py`'s `--hyperparameters`).
+
+    evolve's generation is `evaluation.episodes` whole episodes, SB3's rollout `n_steps` steps of
+    each of `n_envs` envs: `n_envs` is the episodes, and `n_steps` stays the zoo's, which the
+    script has. A Box policy's actions are SB3's Gaussian clipped to the bounds, evolve's
+    `policy.box_actions = "clip"` (SB3 squashes with a tanh only with gSDE).
+    """
     ppo, policy = cfg.algorithm, cfg.policy
+    normalize = policy.normalize_obs or ppo.normalize_reward
     return {
-        "n_envs": ppo.envs,
-        "n_steps": ppo.steps,
-        "batch_size": ppo.minibatch,
+        "n_envs": cfg.evaluation.episodes,
+        "batch_size": ppo.minibatch_size,
         "n_epochs": ppo.epochs,
         "gamma": ppo.discount,
         "gae_lambda": ppo.gae_lambda,
         "clip_range": ppo.clip_range,
+        "clip_range_vf": ppo.clip_range_vf or None,
         "learning_rate": f"lin_{ppo.learning_rate!r}" if ppo.lr_decay else ppo.learning_rate,
-        "ent_coef": ppo.entropy_coef,
-        "vf_coef": ppo.value_coef,
+        "ent_coef": ppo.ent_coef,
+        "vf_coef": ppo.vf_coef,
         "max_grad_norm": ppo.max_grad_norm,
-        "normalize": {
+        "normalize_advantage": ppo.normalize_advantage,
+        "normalize": normalize
+        and {
             "norm_obs": policy.normalize_obs,
-            "norm_reward": ppo.scale_rewards,
+            "norm_reward": ppo.normalize_reward,
             "clip_obs": policy.obs_clip or math.inf,
+            "clip_reward": ppo.reward_clip,
         },
         "policy_kwargs": {
             "net_arch": {"pi": list(policy.hidden), "vf": list(ppo.value_hidden)},
@@ -202,6 +212,8 @@ def median_worst(runs: list[Result], value: str, fmt: str, whole_budget: bool) -
     shown = [format(v, fmt) if math.isfinite(v) else "not reached" for v in values]
     middle = statistics.median(values)
     median = format(middle, fmt) if math.isfinite(middle) else "not reached"
+    if not math.isfinite(middle):
+        return median
     return f"{median} (worst {shown[values.index(max(values))]})"
 
 
@@ -239,7 +251,6 @@ def parse_arguments() -> argparse.Namespace:
     if args.smoke:
         args.envs, args.seeds, args.steps = "cartpole", 1, 512
         args.eval_every, args.eval_episodes, args.screen_episodes = 256, 2, 0
-        args.set.append("env.max_episode_steps=20")
     unknown = [e for e in args.envs.split(",") if e not in TASKS]
     if unknown:
         parser.error(f"--envs: unknown env {unknown[0]!r} (known: {', '.join(TASKS)})")

@@ -2,6 +2,7 @@
 
 import ast
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -65,7 +66,8 @@ def test_the_sb3_arm_gets_the_presets_hyperparameters_and_its_lines_make_the_tab
 
     ppo = evolve.make_config("cartpole", {"run.algorithm": "ppo"}).algorithm
     assert hyper["n_epochs"] == ppo.epochs and hyper["gae_lambda"] == ppo.gae_lambda
-    assert "cartpole seed 0, sb3       yes      8,192        3.5" in done.stdout
+    rows = [re.split(r"\s{2,}", line) for line in done.stdout.splitlines()]
+    assert ["cartpole seed 0, sb3", "yes", "8,192", "3.5", "480.0"] in rows
     assert "curve: 4.096k:120 8.192k:480" in done.stdout
 
 

@@ -12,7 +12,9 @@ subprocess with the hyperparameters of evolve's preset; by hand it runs rl-basel
 The training envs are the zoo's: `n_envs` copies in a DummyVecEnv (env i seeded seed + i), in
 a VecNormalize (observations and rewards, the zoo's gamma) where the zoo's `normalize` is set.
 Every `--eval-every` training env steps (checked after each update, as evolve checks after each
-generation), the current policy plays fresh episodes that never serve training, greedily
+generation), and after an update whose rollout's ended training episodes reached the threshold
+on average (as evolve evaluates a champion whose training fitness reaches it), the current
+policy plays fresh episodes that never serve training, greedily
 (`deterministic=True`) and on observations normalised by the training statistics, frozen: first
 `--screen-episodes`, and only if their mean reaches the threshold the rest of
 `--eval-episodes` (0 screen episodes: all of them every time, evolve's way). The run stops at
@@ -182,7 +184,12 @@ def play(model: PPO, norm: Any, envs: list[gym.Env], seeds: list[int]) -> list[f
 
 
 class HeldOut(BaseCallback):
-    """Evaluates after each update once another `every` env steps have passed; stops on a pass."""
+    """Evaluates after some updates (below); stops training at the first pass.
+
+    After an update once another `eval_every` env steps have passed, or when the training
+    episodes that ended in the rollout before it reached the threshold on average (evolve's
+    trigger: the champion's training fitness).
+    """
 
     def __init__(self, args: argparse.Namespace, norm: Any) -> None:
         super().__init__()
@@ -193,6 +200,7 @@ class HeldOut(BaseCallback):
         self.eval_seconds = 0.0
         self.started = 0.0
         self.solved = False
+        self.finished: list[float] = []  # training returns of the episodes the rollout ended
         self.last: dict[str, Any] = {}
 
     def _on_training_start(self) -> None:
@@ -200,10 +208,16 @@ class HeldOut(BaseCallback):
 
     def _on_rollout_start(self) -> None:
         every = self.args.eval_every
-        if self.num_timesteps // every > self.evaluated_at // every:
+        periodic = self.num_timesteps // every > self.evaluated_at // every
+        reached = bool(self.finished) and np.mean(self.finished) >= self.args.threshold
+        self.finished = []
+        if periodic or reached:
             self.evaluate(screen=self.args.screen_episodes)
 
     def _on_step(self) -> bool:
+        for info in self.locals["infos"]:
+            if "episode" in info:  # Monitor's record of an episode that ended: its env return
+                self.finished.append(float(info["episode"]["r"]))
         return not self.solved
 
     def _on_training_end(self) -> None:

@@ -14,14 +14,15 @@ a VecNormalize (observations and rewards, the zoo's gamma) where the zoo's `norm
 Every `--eval-every` training env steps (checked after each update, as evolve checks after each
 generation), and after an update whose rollout's ended training episodes reached the threshold
 on average (as evolve evaluates a champion whose training fitness reaches it), the current
-policy plays fresh episodes that never serve training, greedily
-(`deterministic=True`) and on observations normalised by the training statistics, frozen: first
-`--screen-episodes`, and only if their mean reaches the threshold the rest of
-`--eval-episodes` (0 screen episodes: all of them every time, evolve's way). The run stops at
-the first evaluation whose `--eval-episodes` mean reaches the threshold, or after `--steps`
-(then a last evaluation of all `--eval-episodes`). Each evaluation prints a JSON line
-`{"env_steps", "seconds", "heldout", "episodes"}` (seconds of training, evaluations excluded);
-the last line adds `"final": true` and `"solved"`.
+policy plays fresh episodes that never serve training, greedily (`deterministic=True`) and on
+observations normalised by the training statistics, frozen: first `--screen-episodes`, and only
+if their mean reaches the threshold the rest of `--eval-episodes` (0 screen episodes: all of
+them every time, evolve's way). The run stops at the first evaluation whose `--eval-episodes`
+mean reaches the threshold, or after `--steps` (then a last evaluation of all of them). Each
+evaluation prints a JSON line `{"env_steps", "seconds", "cpu_seconds", "heldout", "episodes"}`:
+the wall-clock and this process's CPU seconds of training, evaluations excluded (with one torch
+thread, the CPU seconds are close to the wall-clock on an idle core, whatever else the machine
+runs); the last line adds `"final": true` and `"solved"`.
 """
 
 import argparse
@@ -197,14 +198,14 @@ class HeldOut(BaseCallback):
         self.envs = [gym.make(args.env_id) for _ in range(min(EVAL_BATCH, args.eval_episodes))]
         self.evaluations = 0
         self.evaluated_at = 0
-        self.eval_seconds = 0.0
-        self.started = 0.0
+        self.eval_seconds = self.eval_cpu = 0.0
+        self.started = self.started_cpu = 0.0
         self.solved = False
         self.finished: list[float] = []  # training returns of the episodes the rollout ended
         self.last: dict[str, Any] = {}
 
     def _on_training_start(self) -> None:
-        self.started = time.perf_counter()
+        self.started, self.started_cpu = time.perf_counter(), time.process_time()
 
     def _on_rollout_start(self) -> None:
         every = self.args.eval_every
@@ -227,7 +228,8 @@ class HeldOut(BaseCallback):
     def evaluate(self, screen: int) -> None:
         """Play the held-out episodes (the screen first) and print the line."""
         seconds = time.perf_counter() - self.started - self.eval_seconds
-        clock = time.perf_counter()
+        cpu = time.process_time() - self.started_cpu - self.eval_cpu
+        clock, clock_cpu = time.perf_counter(), time.process_time()
         args = self.args
         seeds = heldout_seeds(args.seed, self.evaluations, args.eval_episodes)
         first = screen if 0 < screen < args.eval_episodes else args.eval_episodes
@@ -239,9 +241,11 @@ class HeldOut(BaseCallback):
         self.evaluations += 1
         self.evaluated_at = self.num_timesteps
         self.eval_seconds += time.perf_counter() - clock
+        self.eval_cpu += time.process_time() - clock_cpu
         self.last = {
             "env_steps": self.num_timesteps,
             "seconds": round(seconds, 3),
+            "cpu_seconds": round(cpu, 3),
             "heldout": heldout,
             "episodes": len(returns),
         }

@@ -18,8 +18,9 @@ evaluation whose mean reaches the threshold, or after the env's budget, with a l
   evaluation's return set beside CleanRL's PPO at 1M steps (MuJoCo v4, mean of its 3 seeds).
 
 Each run prints a line as it ends: env steps and training seconds to the threshold (held-out
-evaluations excluded on both sides), the last held-out return, and its curve (env steps in
-thousands: held-out return). The table at the end gives the medians over seeds with the worst
+evaluations excluded on both sides; for SB3 also its process's CPU seconds, which a loaded
+machine inflates less), the last held-out return, and its curve (env steps in thousands:
+held-out return). The table at the end gives the medians over seeds with the worst
 seed's beside each (a run that missed the threshold counts as the slowest).
 
     python benchmarks/ppo_vs_sb3.py --sb3-python /tmp/sb3venv/bin/python          # all, 5 seeds
@@ -76,6 +77,7 @@ class Result:
     env_steps: int
     seconds: float
     curve: list[tuple[int, float]]  # (training env steps, held-out return) of each evaluation
+    cpu_seconds: float = math.nan  # SB3's process's CPU seconds of training (NaN: not measured)
 
     @property
     def final(self) -> float:
@@ -186,6 +188,7 @@ def sb3_run(preset: str, seed: int, args: argparse.Namespace) -> Result:
         solved=last_line["solved"],
         env_steps=last_line["env_steps"],
         seconds=last_line["seconds"],
+        cpu_seconds=last_line["cpu_seconds"],
         curve=curve,
     )
 
@@ -206,15 +209,18 @@ def check_sb3(python: str) -> None:
 
 
 def median_worst(runs: list[Result], value: str, fmt: str, whole_budget: bool) -> str:
-    """The median of a run value over the seeds and the worst seed's: to the threshold (a run
-    that missed it the slowest), or of the whole budget for a task without one."""
+    """The median of a run value over the seeds and the worst seed's ("-": not measured).
+
+    To the threshold (a run that missed it the slowest), or of the whole budget for a task
+    without one.
+    """
+    if any(math.isnan(getattr(r, value)) for r in runs):
+        return "-"
     values = [getattr(r, value) if r.solved or whole_budget else math.inf for r in runs]
-    shown = [format(v, fmt) if math.isfinite(v) else "not reached" for v in values]
-    middle = statistics.median(values)
-    median = format(middle, fmt) if math.isfinite(middle) else "not reached"
+    middle, worst = statistics.median(values), max(values)
     if not math.isfinite(middle):
-        return median
-    return f"{median} (worst {shown[values.index(max(values))]})"
+        return "not reached"
+    return f"{middle:{fmt}} (worst {f'{worst:{fmt}}' if math.isfinite(worst) else 'not reached'})"
 
 
 def final_worst(runs: list[Result]) -> str:
@@ -279,7 +285,7 @@ def main() -> None:
     print(machine())
     print(load(), flush=True)
     runners = {"evolve": evolve_run, "sb3": sb3_run}
-    header = ["run", "reached", "env steps", "training s", "last held-out"]
+    header = ["run", "reached", "env steps", "training s", "CPU s", "last held-out"]
     rows, summary = [], []
     for preset in args.envs.split(","):
         results: dict[str, list[Result]] = {arm: [] for arm in args.arms}
@@ -293,6 +299,7 @@ def main() -> None:
                         "yes" if r.solved else "no",
                         f"{r.env_steps:,}",
                         f"{r.seconds:.1f}",
+                        "-" if math.isnan(r.cpu_seconds) else f"{r.cpu_seconds:.1f}",
                         f"{r.final:.1f}",
                     ]
                 )
@@ -307,6 +314,7 @@ def main() -> None:
                     "-" if whole_budget else f"{sum(r.solved for r in runs)}/{len(runs)}",
                     median_worst(runs, "env_steps", ",.0f", whole_budget),
                     median_worst(runs, "seconds", ".1f", whole_budget),
+                    median_worst(runs, "cpu_seconds", ".1f", whole_budget),
                     final_worst(runs),
                     TASKS[preset].goal,
                 ]
@@ -314,7 +322,7 @@ def main() -> None:
     print()
     print(table(header, rows))
     print()
-    columns = ["env, arm", "reached", "env steps", "training s", "last held-out"]
+    columns = ["env, arm", "reached", "env steps", "training s", "CPU s", "last held-out"]
     print(table([*columns, "goal"], summary))
     print(load())
 

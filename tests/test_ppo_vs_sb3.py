@@ -37,9 +37,9 @@ if sys.argv[1] == "-c":  # the benchmark's check that stable_baselines3 imports
     sys.exit(0)
 with open({record!r}, "w") as f:
     json.dump(sys.argv[1:], f)
-print(json.dumps({{"env_steps": 4096, "seconds": 1.5, "heldout": 120.0, "episodes": 10}}))
-print(json.dumps({{"env_steps": 8192, "seconds": 3.5, "heldout": 480.0, "episodes": 2}}))
-print(json.dumps({{"env_steps": 8192, "seconds": 3.5, "heldout": 480.0, "episodes": 2,
+print(json.dumps({{"env_steps": 4096, "seconds": 1.5, "cpu_seconds": 1.0, "heldout": 120.0, "episodes": 10}}))
+print(json.dumps({{"env_steps": 8192, "seconds": 3.5, "cpu_seconds": 2.5, "heldout": 480.0, "episodes": 2}}))
+print(json.dumps({{"env_steps": 8192, "seconds": 3.5, "cpu_seconds": 2.5, "heldout": 480.0, "episodes": 2,
                   "final": True, "solved": True}}))
 """
 
@@ -67,7 +67,7 @@ def test_the_sb3_arm_gets_the_presets_hyperparameters_and_its_lines_make_the_tab
     ppo = evolve.make_config("cartpole", {"run.algorithm": "ppo"}).algorithm
     assert hyper["n_epochs"] == ppo.epochs and hyper["gae_lambda"] == ppo.gae_lambda
     rows = [re.split(r"\s{2,}", line) for line in done.stdout.splitlines()]
-    assert ["cartpole seed 0, sb3", "yes", "8,192", "3.5", "480.0"] in rows
+    assert ["cartpole seed 0, sb3", "yes", "8,192", "3.5", "2.5", "480.0"] in rows
     assert "curve: 4.096k:120 8.192k:480" in done.stdout
 
 

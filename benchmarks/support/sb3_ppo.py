@@ -11,18 +11,19 @@ subprocess with the hyperparameters of evolve's preset; by hand it runs rl-basel
 
 The training envs are the zoo's: `n_envs` copies in a DummyVecEnv (env i seeded seed + i), in
 a VecNormalize (observations and rewards, the zoo's gamma) where the zoo's `normalize` is set.
-Every `--eval-every` training env steps (checked after each update, as evolve checks after each
-generation), and after an update whose rollout's ended training episodes reached the threshold
-on average (as evolve evaluates a champion whose training fitness reaches it), the current
-policy plays fresh episodes that never serve training, greedily (`deterministic=True`) and on
-observations normalised by the training statistics, frozen: first `--screen-episodes`, and only
-if their mean reaches the threshold the rest of `--eval-episodes` (0 screen episodes: all of
-them every time, evolve's way). The run stops at the first evaluation whose `--eval-episodes`
-mean reaches the threshold, or after `--steps` (then a last evaluation of all of them). Each
-evaluation prints a JSON line `{"env_steps", "seconds", "cpu_seconds", "heldout", "episodes"}`:
-the wall-clock and this process's CPU seconds of training, evaluations excluded (with one torch
-thread, the CPU seconds are close to the wall-clock on an idle core, whatever else the machine
-runs); the last line adds `"final": true` and `"solved"`.
+At the end of a rollout once another `--eval-every` training env steps have passed (as evolve
+checks after each generation), of one whose ended training episodes reached the threshold on
+average (as evolve evaluates a champion whose training fitness reaches it), and of the last,
+the policy that played the rollout (before its update: evolve's champion) plays fresh episodes
+that never serve training, greedily (`deterministic=True`) and on observations normalised by
+the training statistics, frozen: first `--screen-episodes`, and only if their mean reaches the
+threshold the rest of `--eval-episodes` (0 screen episodes: all of them every time, evolve's
+way). The run stops at the first evaluation whose `--eval-episodes` mean reaches the threshold,
+or after `--steps`. Each evaluation prints a JSON line `{"env_steps", "seconds",
+"cpu_seconds", "heldout", "episodes"}`: the wall-clock and this process's CPU seconds of
+training, evaluations excluded (with one torch thread, the CPU seconds are close to the
+wall-clock on an idle core, whatever else the machine runs); the last line adds `"final":
+true` and `"solved"`.
 """
 
 import argparse
@@ -185,11 +186,12 @@ def play(model: PPO, norm: Any, envs: list[gym.Env], seeds: list[int]) -> list[f
 
 
 class HeldOut(BaseCallback):
-    """Evaluates after some updates (below); stops training at the first pass.
+    """Evaluates the policy that played a rollout, at its end; stops training at the first pass.
 
-    After an update once another `eval_every` env steps have passed, or when the training
-    episodes that ended in the rollout before it reached the threshold on average (evolve's
-    trigger: the champion's training fitness).
+    That policy, before the rollout's update, is the one evolve evaluates: the champion, the
+    policy that played the generation. A rollout is evaluated once another `eval_every` env
+    steps have passed, when its ended training episodes reached the threshold on average
+    (evolve's trigger: the champion's training fitness), and at the end of the budget.
     """
 
     def __init__(self, args: argparse.Namespace, norm: Any) -> None:
@@ -207,12 +209,14 @@ class HeldOut(BaseCallback):
     def _on_training_start(self) -> None:
         self.started, self.started_cpu = time.perf_counter(), time.process_time()
 
-    def _on_rollout_start(self) -> None:
+    def _on_rollout_end(self) -> None:
         every = self.args.eval_every
         periodic = self.num_timesteps // every > self.evaluated_at // every
         reached = bool(self.finished) and np.mean(self.finished) >= self.args.threshold
         self.finished = []
-        if periodic or reached:
+        if self.num_timesteps >= self.args.steps:
+            self.evaluate(screen=0)
+        elif periodic or reached:
             self.evaluate(screen=self.args.screen_episodes)
 
     def _on_step(self) -> bool:
@@ -220,10 +224,6 @@ class HeldOut(BaseCallback):
             if "episode" in info:  # Monitor's record of an episode that ended: its env return
                 self.finished.append(float(info["episode"]["r"]))
         return not self.solved
-
-    def _on_training_end(self) -> None:
-        if not self.solved and self.num_timesteps > self.evaluated_at:
-            self.evaluate(screen=0)
 
     def evaluate(self, screen: int) -> None:
         """Play the held-out episodes (the screen first) and print the line."""

@@ -125,15 +125,15 @@ def evolve_run(preset: str, seed: int, args: argparse.Namespace) -> Result:
 def sb3_hyperparameters(cfg: Config) -> dict[str, Any]:
     """The config's PPO settings in SB3's names (`support/sb3_ppo.py`'s `--hyperparameters`).
 
-    evolve's generation is `evaluation.episodes` whole episodes, SB3's rollout `n_steps` steps of
-    each of `n_envs` envs: `n_envs` is the episodes, and `n_steps` stays the zoo's, which the
-    script has. A Box policy's actions are SB3's Gaussian clipped to the bounds, evolve's
-    `policy.box_actions = "clip"` (SB3 squashes with a tanh only with gSDE).
+    SB3's rollout (`n_steps` steps of each of `n_envs` envs) stays rl-baselines3-zoo's, which
+    the script has: evolve's generation of `evaluation.episodes` whole episodes approximates it
+    (each preset says how), and has no `n_steps`. A Box policy's actions are SB3's Gaussian
+    clipped to the bounds, evolve's `policy.box_actions = "clip"` (SB3 squashes with a tanh only
+    with gSDE).
     """
     ppo, policy = cfg.algorithm, cfg.policy
     normalize = policy.normalize_obs or ppo.normalize_reward
     return {
-        "n_envs": cfg.evaluation.episodes,
         "batch_size": ppo.minibatch_size,
         "n_epochs": ppo.epochs,
         "gamma": ppo.discount,
@@ -156,6 +156,7 @@ def sb3_hyperparameters(cfg: Config) -> dict[str, Any]:
             "net_arch": {"pi": list(policy.hidden), "vf": list(ppo.value_hidden)},
             "activation_fn": policy.activation,
             "log_std_init": ppo.log_std_init,
+            "ortho_init": True,  # evolve's PPO initialises orthogonally, as SB3 does by default
         },
     }
 

@@ -66,6 +66,8 @@ def test_the_sb3_arm_gets_the_presets_hyperparameters_and_its_lines_make_the_tab
 
     ppo = evolve.make_config("cartpole", {"run.algorithm": "ppo"}).algorithm
     assert hyper["n_epochs"] == ppo.epochs and hyper["gae_lambda"] == ppo.gae_lambda
+    assert hyper["learning_rate"] == f"lin_{ppo.learning_rate!r}"  # the preset decays it
+    assert not {"n_envs", "n_steps"} & set(hyper)  # SB3's rollout stays the zoo's
     rows = [re.split(r"\s{2,}", line) for line in done.stdout.splitlines()]
     assert ["cartpole seed 0, sb3", "yes", "8,192", "3.5", "2.5", "480.0"] in rows
     assert "curve: 4.096k:120 8.192k:480" in done.stdout

@@ -5,12 +5,13 @@ settings, with `run.algorithm = "ppo"`) through `evolve.run` on `--workers` proc
 `--sb3-python PATH` (a Python that has SB3: never evolve's dependency, see docs/comparing.md),
 `support/sb3_ppo.py` runs SB3's PPO in that interpreter with the same hyperparameters, read from
 the same config (`sb3_hyperparameters`), on one process of `--sb3-threads` torch threads. Both
-evaluate the current policy each time another `--eval-every` training env steps have passed (the
-env's interval below; checked after each update) on `--eval-episodes` fresh episodes, greedily,
-on observations normalised by the training statistics; SB3 first plays `--screen-episodes` of
-them and the rest only if those reach the threshold, which saves its evaluations time (its
-curve's points below the threshold are means of the screen). A run stops at the first
-evaluation whose mean reaches the threshold, or after the env's budget, with a last evaluation:
+evaluate the policy that played a generation (SB3: a rollout), after it, once another
+`--eval-every` training env steps have passed (the env's interval below), when its training
+episodes reached the threshold on average, and at the end of the budget: `--eval-episodes`
+fresh episodes, greedily, on observations normalised by the training statistics. SB3 first
+plays `--screen-episodes` of them and the rest only if those reach the threshold, which saves
+its evaluations time (its curve's points below the threshold are means of the screen). A run
+stops at the first evaluation whose mean reaches the threshold, or after the env's budget:
 
 - `cartpole` (CartPole-v1): threshold 475 (the env's), 100k env steps, every 5k;
 - `lunarlander` (LunarLander-v3): threshold 200 (the env's), 1M env steps, every 20k;

@@ -44,6 +44,30 @@ class Trajectory:
     final_obs: np.ndarray | None = None
 
 
+class _FlooredReturns:
+    """The returns of the rewards raised to a floor (what the algorithm learns from), by slot.
+
+    Like the returns themselves: the live slots' running sums in lockstep order, filed under
+    their slot, `(P, E)`, as each ends.
+    """
+
+    def __init__(self, floor: float, n_ind: int, n_ep: int) -> None:
+        self.floor = floor
+        self.running = np.zeros(n_ind * n_ep, dtype=np.float64)
+        self.returns = np.zeros((n_ind, n_ep), dtype=np.float64)
+
+    def add(self, rewards: np.ndarray) -> np.ndarray:
+        """Add the live slots' rewards raised to the floor; returns those rewards."""
+        floored = np.maximum(rewards, self.floor)
+        self.running += floored
+        return floored
+
+    def end(self, done_slots: np.ndarray, finished: np.ndarray) -> None:
+        """File the finished live slots' (a mask) returns, drop their running sums."""
+        self.returns.flat[done_slots] = self.running[finished]
+        self.running = self.running[~finished]
+
+
 class _SlotSums:
     """Per-slot float64 sums of the observations the policy saw, added step by step.
 
@@ -222,8 +246,8 @@ class _Batch:
     """A lockstep batch of episodes as it plays: the loop (`played`) and its steps.
 
     Live slots are kept in lockstep order (`slots`: population slot `row * E + episode`, `running`:
-    its return so far, `floored`: that of its rewards raised to the reward floor, if there is
-    one). The actor's rows are the population rows still playing (`rows`); `grid` holds what each
+    its return so far; `floored` keeps that of its rewards raised to the reward floor, if there
+    is one). The actor's rows are the population rows still playing (`rows`); `grid` holds what each
     of its (row, episode) sees, `flat` is the same memory one line per (row, episode), and
     `lines` is the line of each live slot: `where` is `lines`, or None while line i is slot i
     (nothing ended since the actor last shrank).
@@ -240,7 +264,6 @@ class _Batch:
         reward_floor: float | None,
     ) -> None:
         self.actor, self.lockstep, self.obs_filter = actor, lockstep, obs_filter
-        self.reward_floor = reward_floor
         n_ind = self.n_ind = actor.n
         if isinstance(seeds, np.ndarray) and seeds.ndim == 2:
             n_ep = self.n_ep = seeds.shape[1]
@@ -256,8 +279,7 @@ class _Batch:
         self.recorder = _Recorder() if record else None
         self.slots = np.arange(n_ind * n_ep)
         self.running = np.zeros(n_ind * n_ep, dtype=np.float64)
-        self.floored = None if reward_floor is None else np.zeros(n_ind * n_ep, dtype=np.float64)
-        self.learned_returns = None if reward_floor is None else np.zeros_like(self.returns)
+        self.floored = None if reward_floor is None else _FlooredReturns(reward_floor, n_ind, n_ep)
         self.alive = np.ones((n_ind, n_ep), dtype=bool)  # by population row
         self.rows = np.arange(n_ind)
         self.grid = obs.reshape(n_ind, n_ep, -1).copy()
@@ -329,10 +351,7 @@ class _Batch:
             before = self.seen(self.flat.copy() if self.where is None else self.flat[self.where])
         obs, rewards, done = self.lockstep.step(actions)
         self.running += rewards
-        learned = rewards
-        if self.floored is not None and self.reward_floor is not None:
-            learned = np.maximum(rewards, self.reward_floor)
-            self.floored += learned
+        learned = rewards if self.floored is None else self.floored.add(rewards)
         if recorder is not None:
             recorder.add(self.slots, before, actions, learned)
         self.step += 1
@@ -395,7 +414,7 @@ class _Batch:
             self.reasons,
             trajectories,
             obs_moments,
-            self.learned_returns,
+            None if self.floored is None else self.floored.returns,
         )
 
     def seen(self, observations: np.ndarray) -> np.ndarray:
@@ -417,9 +436,8 @@ class _Batch:
         """Drop the finished live slots (a mask); their returns and lengths are final."""
         done_slots = self.slots[finished]
         self.returns.flat[done_slots] = self.running[finished]
-        if self.floored is not None and self.learned_returns is not None:
-            self.learned_returns.flat[done_slots] = self.floored[finished]
-            self.floored = self.floored[~finished]
+        if self.floored is not None:
+            self.floored.end(done_slots, finished)
         self.lengths.flat[done_slots] = self.step
         self.alive.flat[done_slots] = False
         if self.sums is not None:

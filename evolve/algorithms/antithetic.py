@@ -40,17 +40,6 @@ def mirrored(theta: np.ndarray, offsets: np.ndarray, dtype: Any = np.float32) ->
     return out
 
 
-def prefixed(prefix: str, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """`arrays` with keys renamed `prefix_key`, to store an optimizer's arrays beside others."""
-    return {f"{prefix}_{key}": value for key, value in arrays.items()}
-
-
-def unprefixed(prefix: str, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The arrays stored by `prefixed(prefix, ...)`, with their own keys again."""
-    start = f"{prefix}_"
-    return {key[len(start) :]: value for key, value in arrays.items() if key.startswith(start)}
-
-
 class AntitheticSearch(Algorithm[S]):
     """An algorithm whose candidates are mirrored pairs around `theta` (float64, `(n,)`).
 

@@ -37,8 +37,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from evolve.algorithms.antithetic import AntitheticSearch, prefixed, unprefixed
-from evolve.algorithms.optimizers import Adam
+from evolve.algorithms.antithetic import AntitheticSearch
+from evolve.algorithms.optimizers import Adam, prefixed, unprefixed
 from evolve.config.fields import setting
 from evolve.core.shaping import centered_ranks
 

@@ -25,6 +25,17 @@ def _ascent_inputs(
     return params, g
 
 
+def prefixed(prefix: str, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """`arrays` with keys renamed `prefix_key`, to store a part's (an optimizer's) beside others."""
+    return {f"{prefix}_{key}": value for key, value in arrays.items()}
+
+
+def unprefixed(prefix: str, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The arrays stored by `prefixed(prefix, ...)`, with their own keys again."""
+    start = f"{prefix}_"
+    return {key[len(start) :]: value for key, value in arrays.items() if key.startswith(start)}
+
+
 class Adam:
     """Adam (Kingma & Ba 2015, Algorithm 1, with bias correction), stepping *up* the gradient.
 

@@ -42,8 +42,8 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from evolve import invariants
-from evolve.algorithms.antithetic import AntitheticSearch, prefixed, unprefixed
-from evolve.algorithms.optimizers import ClipUp
+from evolve.algorithms.antithetic import AntitheticSearch
+from evolve.algorithms.optimizers import ClipUp, prefixed, unprefixed
 from evolve.config.fields import setting
 from evolve.core.shaping import centered_ranks
 

@@ -32,7 +32,7 @@ from threadpoolctl import threadpool_limits
 
 from evolve import invariants
 from evolve.algorithms import gradients
-from evolve.algorithms.optimizers import Adam
+from evolve.algorithms.optimizers import Adam, prefixed, unprefixed
 from evolve.algorithms.ppo import objective
 from evolve.algorithms.ppo.representation import GaussianVectors
 from evolve.config.fields import setting
@@ -298,8 +298,8 @@ class PPO(Algorithm[PPOSettings]):
         arrays = {
             **arrays,
             "theta": self.theta.copy(),
-            **{f"adam_{k}": v for k, v in adam_arrays.items()},
-            **{f"returns_{k}": v for k, v in self.returns.to_arrays().items()},
+            **prefixed("adam", adam_arrays),
+            **prefixed("returns", self.returns.to_arrays()),
         }
         meta = {
             **meta,
@@ -312,10 +312,6 @@ class PPO(Algorithm[PPOSettings]):
         """Return to a saved state: finite parameters, Adam's state, the statistics, counters."""
         super().restore(arrays, meta)
         self.theta = invariants.real_array("theta", arrays["theta"], self.theta.shape)
-        adam = {k.removeprefix("adam_"): v for k, v in arrays.items() if k.startswith("adam_")}
-        self.adam.restore(adam, meta["adam"])
-        returns = {
-            k.removeprefix("returns_"): v for k, v in arrays.items() if k.startswith("returns_")
-        }
-        self.returns = ObsStats.from_arrays(returns, 1)
+        self.adam.restore(unprefixed("adam", arrays), meta["adam"])
+        self.returns = ObsStats.from_arrays(unprefixed("returns", arrays), 1)
         self.env_steps = invariants.integer("env_steps", meta["env_steps"])

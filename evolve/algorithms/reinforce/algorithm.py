@@ -16,7 +16,7 @@ import numpy as np
 
 from evolve import invariants
 from evolve.algorithms import gradients
-from evolve.algorithms.optimizers import Adam
+from evolve.algorithms.optimizers import Adam, prefixed, unprefixed
 from evolve.algorithms.reinforce import gradient as pg
 from evolve.config.fields import setting
 from evolve.core.algorithm import POLICY_GRADIENT, Algorithm
@@ -110,7 +110,7 @@ class Reinforce(Algorithm[ReinforceSettings]):
         arrays = {
             **arrays,
             "params": self.params,
-            **{f"adam_{k}": v for k, v in adam_arrays.items()},
+            **prefixed("adam", adam_arrays),
         }
         return arrays, {**meta, "adam": adam_meta}
 
@@ -118,5 +118,4 @@ class Reinforce(Algorithm[ReinforceSettings]):
         """Return to a saved state: finite parameters, and Adam's state (`Adam.restore`)."""
         super().restore(arrays, meta)
         self.params = invariants.real_array("params", arrays["params"], self.params.shape)
-        adam = {k.removeprefix("adam_"): v for k, v in arrays.items() if k.startswith("adam_")}
-        self.adam.restore(adam, meta["adam"])
+        self.adam.restore(unprefixed("adam", arrays), meta["adam"])

@@ -87,6 +87,7 @@ def one_run(
         "last": float(held[-1]) if held.size else float("nan"),
         "best": float(held.max()) if held.size else float("nan"),
         "reason": outcome.reason,
+        "name": name,
     }
 
 
@@ -147,7 +148,6 @@ def main() -> None:
         for seed in range(args.seeds):
             run_overrides = {**overrides, **values, "run.algorithm": algo, "run.seed": seed}
             r = one_run(args.preset, run_overrides, args.minutes, args.keep, zoo)
-            r["name"] = f"{args.preset}-{algo}-s{seed}"
             runs.append(r)
             rows.append(
                 [

@@ -22,11 +22,10 @@ if TYPE_CHECKING:
         starts: str
         mirrored_pairs: bool
 
-        def resolve_config(self, settings: Any, info: EnvInfo, sources: Sources | None) -> Any:
-            """Its settings with what depends on the env resolved."""
-
-        def resolve_with(self, settings: Any, config: Any, sources: Sources | None) -> Any:
-            """Its settings resolved against the rest of the resolved config."""
+        def resolve_config(
+            self, settings: Any, config: Any, info: EnvInfo, sources: Sources | None
+        ) -> Any:
+            """Its settings resolved against the env and the rest of the resolved config."""
 
 
 _registry: "Mapping[str, Plugin] | None" = None

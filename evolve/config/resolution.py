@@ -17,8 +17,8 @@ if TYPE_CHECKING:
 def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, "EnvInfo"]:
     """Fill in env-dependent defaults; checks the env exists and has supported spaces.
 
-    Then the selected algorithm resolves what depends on the env in its own section
-    (`Algorithm.resolve_config`), and what depends on the other sections (`resolve_with`).
+    Then the selected algorithm resolves what in its own section depends on the env and the
+    other sections (`Algorithm.resolve_config`).
     Returns the resolved config and the env's description.
     """
     from evolve import envs
@@ -45,9 +45,7 @@ def resolve(config: Config, origins: Sources | None = None) -> tuple[Config, "En
     starts_problems(config, origins)
     name = config.run.algorithm
     plugin = algorithms()[name]
-    settings = plugin.resolve_with(
-        plugin.resolve_config(config.algorithm, info, origins), config, origins
-    )
+    settings = plugin.resolve_config(config.algorithm, config, info, origins)
     if settings != config.algorithm:  # validated as any value of the section is
         config = config.replace(
             name, **{f.name: getattr(settings, f.name) for f in fields(settings)}

@@ -143,20 +143,15 @@ class Algorithm(ABC, Generic[S]):
         return BYTES_PER_PARAMETER * (cls.population_size(settings, n_params) + 1) * n_params
 
     @classmethod
-    def resolve_config(cls, settings: S, info: "EnvInfo", sources: "Sources | None") -> S:
-        """Its settings with what depends on the env resolved (default: unchanged).
+    def resolve_config(
+        cls, settings: S, config: "Config", info: "EnvInfo", sources: "Sources | None"
+    ) -> S:
+        """Its settings resolved against the env and the rest of the config (default: unchanged).
 
-        `sources` says where each value came from, for an error naming it; the config validates
-        the values returned as it does any other.
-        """
-        return settings
-
-    @classmethod
-    def resolve_with(cls, settings: S, config: "Config", sources: "Sources | None") -> S:
-        """Its settings resolved against the rest of the resolved config (default: unchanged).
-
-        For what depends on other sections (the run's budget, the steps a generation plays);
-        `UsageError` naming the key (its origin from `sources`) for a value they rule out.
+        For what depends on the env's spaces or on other, already resolved sections (the run's
+        budget, the steps a generation plays). `sources` says where each value came from, for
+        a `UsageError` naming the key; the config validates the values returned as it does any
+        other.
         """
         return settings
 

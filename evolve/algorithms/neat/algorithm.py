@@ -27,7 +27,7 @@ from evolve.core.algorithm import Algorithm, Recorded, Records
 from evolve.errors import UsageError
 
 if TYPE_CHECKING:
-    from evolve.config import Sources
+    from evolve.config import Config, Sources
     from evolve.config.sections import PolicySection
     from evolve.envs import EnvInfo
     from evolve.evaluation import Evaluation
@@ -117,7 +117,9 @@ class NEAT(Algorithm[Any]):  # its settings' dataclass is made from neat-python'
         return CompiledGenomes(info.obs_dim, head)
 
     @classmethod
-    def resolve_config(cls, settings: Any, info: "EnvInfo", sources: "Sources | None") -> Any:
+    def resolve_config(
+        cls, settings: Any, config: "Config", info: "EnvInfo", sources: "Sources | None"
+    ) -> Any:
         """Build the neat-python config once (checking every key) and write its values back."""
         s = settings
         allowed = allowed_outputs(info.action_space)

@@ -129,8 +129,8 @@ class PPO(Algorithm[PPOSettings]):
         return plain
 
     @classmethod
-    def resolve_with(
-        cls, settings: PPOSettings, config: "Config", sources: "Sources | None"
+    def resolve_config(
+        cls, settings: PPOSettings, config: "Config", info: "EnvInfo", sources: "Sources | None"
     ) -> PPOSettings:
         """The decay's budget from the run's; a minibatch no generation can fill is refused.
 

@@ -198,22 +198,20 @@ def test_a_crowded_comparison_gets_a_column_of_panels_per_family_on_one_y_axis()
         for s in range(2)
     ]
     fig = comparison.figure(curves, "CartPole-v1", 200)
-    assert len(fig.axes) == 8
-    assert [ax.get_title() for ax in fig.axes[:4]] == [
+    assert len(fig.axes) == 6
+    assert [ax.get_title() for ax in fig.axes[:3]] == [
         "GA · NEAT · random",
-        "REINFORCE",
-        "OpenAI-ES · PGPE · ARS",
-        "CMA-ES",
+        "policy gradients",
+        "evolution strategies",
     ]
     assert len({ax.get_ylim() for ax in fig.axes}) == 1
     top = [
         sorted(str(line.get_gid()) for line in ax.lines if str(line.get_gid()).endswith("median"))
-        for ax in fig.axes[:4]
+        for ax in fig.axes[:3]
     ]
     assert top == [
         ["ga:env_steps:median", "neat:env_steps:median", "random:env_steps:median"],
         ["reinforce:env_steps:median"],
-        ["ars:env_steps:median", "openai-es:env_steps:median", "pgpe:env_steps:median"],
-        ["cma-es:env_steps:median"],
+        [f"{a}:env_steps:median" for a in ["ars", "cma-es", "openai-es", "pgpe"]],
     ]
     assert len(comparison.figure(curves[:8], "CartPole-v1", 200).axes) == 2  # 4 algorithms

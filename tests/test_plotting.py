@@ -472,9 +472,8 @@ def test_an_aggregate_of_many_algorithms_gets_a_panel_per_family(tmp_path):
     shown = [ax for ax in fig.axes if ax.get_visible()]
     assert [ax.get_title() for ax in shown] == [
         "GA · NEAT · random",
-        "REINFORCE",
-        "OpenAI-ES · PGPE · ARS",
-        "CMA-ES",
+        "policy gradients",
+        "evolution strategies",
     ]
     own = [
         sorted(line.get_gid() for line in ax.lines if (line.get_gid() or "").endswith(":best"))
@@ -483,8 +482,7 @@ def test_an_aggregate_of_many_algorithms_gets_a_panel_per_family(tmp_path):
     assert own == [
         ["group0:best", "group1:best", "group2:best"],
         ["group3:best"],
-        ["group4:best"],
-        ["group5:best"],
+        ["group4:best", "group5:best"],
     ]
     assert len({ax.get_ylim() for ax in shown}) == 1
     fewer = plotting.figure(dirs[:8], aggregate=True)  # 4 groups: one axes

@@ -23,22 +23,23 @@ FAMILIES = {
     "ga": "GA · NEAT · random",
     "neat": "GA · NEAT · random",
     "random": "GA · NEAT · random",
-    "openai-es": "OpenAI-ES · PGPE · ARS",
-    "pgpe": "OpenAI-ES · PGPE · ARS",
-    "ars": "OpenAI-ES · PGPE · ARS",
-    "cma-es": "CMA-ES",
-    "reinforce": "REINFORCE",
-    "ppo": "PPO",
+    "openai-es": "evolution strategies",
+    "pgpe": "evolution strategies",
+    "ars": "evolution strategies",
+    "cma-es": "evolution strategies",
+    "reinforce": "policy gradients",
+    "ppo": "policy gradients",
 }
-"""Algorithm -> family: selection over a population, gradient estimates from perturbations,
-covariance adaptation, policy gradients."""
+"""Algorithm -> family: selection over a population; evolution strategies (a search
+distribution's mean, and CMA-ES's covariance, moved by its samples' returns); gradients of the
+policy's own log-likelihood. At most `CROWDED` built-ins each."""
 
 
 def by_family(algorithms: Sequence[str]) -> dict[str, list[str]]:
     """The algorithms grouped by family, families and members in order of first appearance.
 
     >>> by_family(["ga", "reinforce", "neat", "mine"])
-    {'GA · NEAT · random': ['ga', 'neat'], 'REINFORCE': ['reinforce'], 'mine': ['mine']}
+    {'GA · NEAT · random': ['ga', 'neat'], 'policy gradients': ['reinforce'], 'mine': ['mine']}
     """
     families: dict[str, list[str]] = {}
     for name in dict.fromkeys(algorithms):

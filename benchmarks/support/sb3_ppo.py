@@ -3,7 +3,7 @@
 Run by a Python that has SB3 (a scratch venv, see docs/comparing.md), never by evolve's: this
 file imports only numpy, gymnasium, torch and SB3. `benchmarks/ppo_vs_sb3.py` runs it by
 subprocess with the hyperparameters of evolve's preset; by hand it runs rl-baselines3-zoo's
-(`hyperparams/ppo.yml`: its LunarLander-v2 entry for v3, its MuJoCo v3 entries for v5), with
+(`hyperparams/ppo.yml`: its LunarLander-v2 entry for v3) and, for MuJoCo v5, CleanRL's, with
 `--hyperparameters` JSON on top of them:
 
     /tmp/sb3venv/bin/python benchmarks/support/sb3_ppo.py LunarLander-v3 --seed 0 --steps 1000000 \
@@ -40,14 +40,12 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecNormalize
 
-_MUJOCO_NET = {
-    "log_std_init": -2,
-    "ortho_init": False,
-    "activation_fn": "relu",
-    "net_arch": {"pi": [256, 256], "vf": [256, 256]},
-}
+#: CleanRL's ppo_continuous_action.py rollout (its MuJoCo runs): one env of 2,048 steps in a
+#: VecNormalize of observations and rewards; the rest of its settings are SB3's defaults.
+_CLEANRL_MUJOCO = {"normalize": True, "n_envs": 1, "n_steps": 2048}
 
-#: rl-baselines3-zoo's hyperparams/ppo.yml for the benchmark's envs (SB3's defaults elsewhere).
+#: The rollouts and hyperparameters by env: rl-baselines3-zoo's hyperparams/ppo.yml, CleanRL's
+#: for MuJoCo (SB3's defaults elsewhere).
 ZOO: dict[str, dict[str, Any]] = {
     "CartPole-v1": {
         "n_envs": 8,
@@ -69,50 +67,9 @@ ZOO: dict[str, dict[str, Any]] = {
         "n_epochs": 4,
         "ent_coef": 0.01,
     },
-    "HalfCheetah-v5": {
-        "normalize": True,
-        "n_envs": 1,
-        "batch_size": 64,
-        "n_steps": 512,
-        "gamma": 0.98,
-        "learning_rate": 2.0633e-05,
-        "ent_coef": 0.000401762,
-        "clip_range": 0.1,
-        "n_epochs": 20,
-        "gae_lambda": 0.92,
-        "max_grad_norm": 0.8,
-        "vf_coef": 0.58096,
-        "policy_kwargs": _MUJOCO_NET,
-    },
-    "Hopper-v5": {
-        "normalize": True,
-        "n_envs": 1,
-        "batch_size": 32,
-        "n_steps": 512,
-        "gamma": 0.999,
-        "learning_rate": 9.80828e-05,
-        "ent_coef": 0.00229519,
-        "clip_range": 0.2,
-        "n_epochs": 5,
-        "gae_lambda": 0.99,
-        "max_grad_norm": 0.7,
-        "vf_coef": 0.835671,
-        "policy_kwargs": _MUJOCO_NET,
-    },
-    "Walker2d-v5": {
-        "normalize": True,
-        "n_envs": 1,
-        "batch_size": 32,
-        "n_steps": 512,
-        "gamma": 0.99,
-        "learning_rate": 5.05041e-05,
-        "ent_coef": 0.000585045,
-        "clip_range": 0.1,
-        "n_epochs": 20,
-        "gae_lambda": 0.95,
-        "max_grad_norm": 1,
-        "vf_coef": 0.871923,
-    },
+    "HalfCheetah-v5": _CLEANRL_MUJOCO,
+    "Hopper-v5": _CLEANRL_MUJOCO,
+    "Walker2d-v5": _CLEANRL_MUJOCO,
 }
 
 ACTIVATIONS = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU}

@@ -1,10 +1,11 @@
 """evolve's PPO beside Stable-Baselines3's: the same envs, seeds, hyperparameters and held-out episodes.
 
-For each env (`--envs`, presets) and seed 0..N-1, evolve runs `ppo` on the preset (its `[ppo]`
-settings, with `run.algorithm = "ppo"`) through `evolve.run` on `--workers` processes and, with
-`--sb3-python PATH` (a Python that has SB3: never evolve's dependency, see docs/comparing.md),
-`support/sb3_ppo.py` runs SB3's PPO in that interpreter with the same hyperparameters, read from
-the same config (`sb3_hyperparameters`), on one process of `--sb3-threads` torch threads. Both
+For each env (`--envs`, presets) and seed (`--seeds` of them from `--first-seed`, 0), evolve runs
+`ppo` on the preset (its `[ppo]` settings, with `run.algorithm = "ppo"`) through `evolve.run` on
+`--workers` processes and, with `--sb3-python PATH` (a Python that has SB3: never evolve's
+dependency, see docs/comparing.md), `support/sb3_ppo.py` runs SB3's PPO in that interpreter with
+the same hyperparameters, read from the same config (`sb3_hyperparameters`), on one process of
+`--sb3-threads` torch threads. Both
 evaluate the policy that played a generation (SB3: a rollout), after it, once another
 `--eval-every` training env steps have passed (the env's interval below), when its training
 episodes reached the threshold on average, and at the end of the budget: `--eval-episodes`
@@ -239,7 +240,8 @@ def curve_text(curve: list[tuple[int, float]]) -> str:
 def parse_arguments() -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--envs", default=",".join(TASKS), help="presets, comma-separated")
-    parser.add_argument("--seeds", type=int, default=5, help="how many seeds, from 0")
+    parser.add_argument("--seeds", type=int, default=5, help="how many seeds")
+    parser.add_argument("--first-seed", type=int, default=0, help="the first of them")
     parser.add_argument(
         "--arms", help="evolve, sb3 or evolve,sb3 (default: both with --sb3-python, else evolve)"
     )
@@ -291,7 +293,7 @@ def main() -> None:
     rows, summary = [], []
     for preset in args.envs.split(","):
         results: dict[str, list[Result]] = {arm: [] for arm in args.arms}
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
             for arm in args.arms:
                 r = runners[arm](preset, seed, args)
                 results[arm].append(r)

@@ -268,6 +268,16 @@ def test_resume_is_bit_identical_and_workers_do_not_matter(tmp_path, preset):
     assert outcome(run_dir) == outcome(straight)
 
 
+@pytest.mark.parametrize("preset", ["cartpole", "pendulum"])
+def test_an_actor_without_biases_learns_and_resumes(tmp_path, preset):
+    plain = {**RUN, "policy.bias": False, "run.generations": 4}
+    straight = evolve.run(evolve.make_config(preset, plain), name="s", directory=tmp_path).path
+    half = evolve.make_config(preset, {**plain, "run.generations": 2})
+    run_dir = evolve.run(half, name="h", directory=tmp_path).path
+    evolve.resume(run_dir, generations=4, workers=1, backend="serial")
+    assert outcome(run_dir) == outcome(straight)
+
+
 def test_ppo_learns_cartpole_in_a_few_thousand_steps(tmp_path):
     cfg = evolve.make_config(
         "cartpole", {"run.max_env_steps": 60_000, "run.algorithm": "ppo", "run.eval_every": 2}

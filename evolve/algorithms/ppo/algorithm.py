@@ -91,17 +91,18 @@ class PPOSettings:
 def orthogonal(layout: MLPLayout, output_gain: float, rng: np.random.Generator) -> np.ndarray:
     """Orthogonal weights (gain sqrt(2) on hidden layers, `output_gain` on the last), zero biases.
 
-    Stable-Baselines3's initialisation: 0.01 for the policy's output, 1 for the value's.
+    Stable-Baselines3's initialisation: 0.01 for the policy's output, 1 for the value's. In the
+    layout's own order (`MLPLayout.pieces`), so a layout without biases gets none.
     """
     parts = []
-    sizes = list(zip(layout.sizes[:-1], layout.sizes[1:], strict=True))
-    for k, (n_in, n_out) in enumerate(sizes):
-        gain = output_gain if k == len(sizes) - 1 else math.sqrt(2.0)
-        a = rng.standard_normal((max(n_in, n_out), min(n_in, n_out)))
+    pieces = layout.pieces()
+    for k, p in enumerate(pieces):
+        gain = output_gain if k == len(pieces) - 1 else math.sqrt(2.0)
+        a = rng.standard_normal((max(p.inputs, p.outputs), min(p.inputs, p.outputs)))
         q, r = np.linalg.qr(a)
         q = q * np.sign(np.diag(r))
-        w = q if n_in >= n_out else q.T
-        parts += [gain * w.ravel(), np.zeros(n_out)]
+        w = q if p.inputs >= p.outputs else q.T
+        parts += [gain * w.ravel(), *([np.zeros(p.outputs)] if p.biases is not None else [])]
     return np.concatenate(parts)
 
 

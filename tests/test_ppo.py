@@ -257,24 +257,16 @@ RUN = {
 }
 
 
+@pytest.mark.parametrize("bias", [True, False])
 @pytest.mark.parametrize("preset", ["cartpole", "pendulum"])
-def test_resume_is_bit_identical_and_workers_do_not_matter(tmp_path, preset):
+def test_resume_is_bit_identical_and_workers_do_not_matter(tmp_path, preset, bias):
+    run = {**RUN, "policy.bias": bias}
     straight = evolve.run(
-        evolve.make_config(preset, {**RUN, "evaluation.workers": 1}), name="s", directory=tmp_path
+        evolve.make_config(preset, {**run, "evaluation.workers": 1}), name="s", directory=tmp_path
     ).path
-    half = evolve.make_config(preset, {**RUN, "run.generations": 3, "evaluation.workers": 2})
+    half = evolve.make_config(preset, {**run, "run.generations": 3, "evaluation.workers": 2})
     run_dir = evolve.run(half, name="h", directory=tmp_path).path
     evolve.resume(run_dir, generations=6, workers=1, backend="serial")
-    assert outcome(run_dir) == outcome(straight)
-
-
-@pytest.mark.parametrize("preset", ["cartpole", "pendulum"])
-def test_an_actor_without_biases_learns_and_resumes(tmp_path, preset):
-    plain = {**RUN, "policy.bias": False, "run.generations": 4}
-    straight = evolve.run(evolve.make_config(preset, plain), name="s", directory=tmp_path).path
-    half = evolve.make_config(preset, {**plain, "run.generations": 2})
-    run_dir = evolve.run(half, name="h", directory=tmp_path).path
-    evolve.resume(run_dir, generations=4, workers=1, backend="serial")
     assert outcome(run_dir) == outcome(straight)
 
 

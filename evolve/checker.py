@@ -32,7 +32,8 @@ import numpy as np
 
 from evolve import api
 from evolve.config import Config, resolve
-from evolve.core import seeding, selected, starts, store
+from evolve.config.sections import playable_starts
+from evolve.core import seeding, selected, store
 from evolve.core.algorithm import Algorithm, Needs, Recorded, Records
 from evolve.core.registry import ALGORITHMS
 from evolve.core.session import generation_inputs
@@ -185,7 +186,7 @@ def _check_record(algorithm: Algorithm) -> None:
 
 def _check_start_groups(cls: type[Algorithm[Any]], asked: int) -> None:
     """`start_groups` numbers each candidate's group from 0, two candidates a group for pairs."""
-    for setting in starts.valid(cls):
+    for setting in playable_starts(cls):
         clause = f"start_groups({setting!r}, {asked}) gives each candidate a group from 0 up"
         with _clause(clause):
             groups = np.asarray(cls.start_groups(setting, asked))

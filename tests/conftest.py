@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
-from evolve.core import starts
+from evolve.config.sections import playable_starts
 from evolve.core.registry import ALGORITHMS
 
 settings.register_profile("ci", derandomize=True)  # CI explores the same examples every run
@@ -20,7 +20,7 @@ sys.path.insert(0, str(TESTS))  # for fake_envs
 
 
 @pytest.fixture(
-    params=[(name, s) for name in sorted(ALGORITHMS) for s in starts.valid(ALGORITHMS[name])],
+    params=[(name, s) for name in sorted(ALGORITHMS) for s in playable_starts(ALGORITHMS[name])],
     ids="-".join,
 )
 def algorithm_and_starts(request):

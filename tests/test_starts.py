@@ -11,6 +11,7 @@ from helpers import TINY, as_flags, config_from_flags, history, run_cli, usage_e
 
 import evolve
 from evolve.config import resolve
+from evolve.config.sections import playable_starts
 from evolve.core import seeding, selected, starts
 from evolve.core.algorithm import Algorithm
 from evolve.core.registry import ALGORITHMS
@@ -57,7 +58,7 @@ def test_the_default_is_the_algorithms_and_a_source_overrides_it(name, expected)
 def test_every_algorithms_default_is_a_setting_it_can_play():
     for name in ALGORITHMS:
         cls = ALGORITHMS[name]
-        assert cls.starts in starts.valid(cls), name
+        assert cls.starts in playable_starts(cls), name
 
 
 def test_shared_starts_are_the_seeds_every_run_played_before_the_key():
@@ -110,7 +111,7 @@ def test_one_policy_plays_the_same_episodes_exactly_where_its_rows_share_a_group
 
 
 def test_groups_of_an_algorithm_without_pairs():
-    assert starts.valid(Algorithm) == ("shared", "own")
+    assert playable_starts(Algorithm) == ("shared", "own")
     with pytest.raises(ValueError, match="no mirrored pairs"):
         Algorithm.start_groups("pairs", 4)
 

@@ -18,6 +18,11 @@ from evolve.config.plugins import algorithms
 STARTS = ("shared", "pairs", "own")
 
 
+def playable_starts(algorithm: Any) -> tuple[str, ...]:
+    """The `evaluation.starts` values an algorithm (class) can play: "pairs" needs mirrored pairs."""
+    return tuple(s for s in STARTS if s != "pairs" or algorithm.mirrored_pairs)
+
+
 @dataclass(frozen=True)
 class RunSection:
     """The `[run]` section: what to run and when to stop."""

@@ -17,6 +17,7 @@ from evolve.config.sections import (
     PolicySection,
     RunSection,
     check_value,
+    playable_starts,
     show,
 )
 from evolve.config.sources import Sources, read_toml
@@ -195,7 +196,7 @@ def load_file(path: Path) -> Config:
 def starts_problems(config: Config, sources: Sources | None) -> None:
     """`UsageError` for `evaluation.starts = "pairs"` with an algorithm that has no pairs."""
     starts, name = config.evaluation.starts, config.run.algorithm
-    if starts == "pairs" and not algorithms()[name].mirrored_pairs:
+    if starts not in playable_starts(algorithms()[name]):
         origin = sources.origin("evaluation", "starts") if sources else "config"
         message = f"--algo {name} has no mirrored pairs (use shared or own)"
         raise _problem(origin, "evaluation", "starts", starts, message)

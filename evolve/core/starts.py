@@ -21,18 +21,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from evolve.config.sections import STARTS
 from evolve.core import seeding
 from evolve.core.algorithm import Algorithm
 
 if TYPE_CHECKING:
     from evolve.config import Config
     from evolve.evaluation.rollout import Seeds
-
-
-def valid(algorithm: type[Algorithm[Any]]) -> tuple[str, ...]:
-    """The `evaluation.starts` values the algorithm can play ("pairs" needs mirrored pairs)."""
-    return tuple(s for s in STARTS if s != "pairs" or algorithm.mirrored_pairs)
 
 
 def groups(algorithm: type[Algorithm[Any]], starts: str, asked: int, centre: bool) -> np.ndarray:

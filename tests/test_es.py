@@ -5,17 +5,23 @@ import io
 import json
 from types import SimpleNamespace
 
+import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import TINY
 
+import evolve
 from evolve.algorithms.antithetic import mirrored
 from evolve.algorithms.ars import ARS, ARSSettings, ars_step
 from evolve.algorithms.openai_es import OpenAIES, search_gradient
 from evolve.algorithms.optimizers import ClipUp
 from evolve.algorithms.pgpe import PGPE, clipped_stdev, pgpe_gradients
-from evolve.config import Config
+from evolve.config import Config, load_file
 from evolve.core.shaping import centered_ranks
 from evolve.errors import UsageError
+from evolve.policies import heads
+from evolve.policies.initialisers import normalised_columns
+from evolve.policies.mlp import MLPLayout
 
 TARGET = 0.5
 
@@ -43,7 +49,7 @@ def run(alg, generations, f=sphere):
 
 # Small problems each method solves quickly; the defaults are sized for policies.
 FAST = {
-    OpenAIES: dict(pop_size=20, noise_std=0.1, learning_rate=0.05, l2_coeff=0.0),
+    OpenAIES: dict(pop_size=20, noise_std=0.1, learning_rate=0.05, l2_coeff=0.0, init="normal"),
     PGPE: dict(pop_size=20, center_learning_rate=0.02, radius_init=0.5),
     ARS: dict(step_size=0.05, noise=0.1, directions=8, top_directions=4),
 }
@@ -94,7 +100,7 @@ def test_one_step_is_adam_on_the_ranked_gradient_less_the_weight_decay():
     # larger than the ranked gradient (|g| <= 0.5 * sqrt(n) / sigma here) pulls every parameter
     # lr towards zero; without it the step follows the gradient's signs.
     for l2, expect in ((0.0, None), (1e6, "decay")):
-        alg = make(OpenAIES, n=4, pop_size=10, init_std=1.0, l2_coeff=l2, learning_rate=0.01)
+        alg = make(OpenAIES, n=4, pop_size=10, init="normal", init_std=1.0, l2_coeff=l2, learning_rate=0.01)
         theta0 = alg.theta.copy()
         x = alg.ask()
         eps = (x[0::2].astype(np.float64) - theta0) / alg.settings.noise_std
@@ -116,6 +122,40 @@ def test_weight_decay_shrinks_parameters_the_fitness_ignores():
         assert np.linalg.norm(alg.theta[:2] - TARGET) < 0.05  # the rest is still solved
     # Without decay, Adam random-walks the ignored parameters on the gradient's noise.
     assert norms[0.2] < 0.25 * norms[0.0]
+
+
+def policy_layout(hidden=(8,), bias=True):
+    """A small MLP's layout: 4 observations to 2 discrete actions."""
+    head = heads.for_space(gym.spaces.Discrete(3), 0.1, "tanh")
+    return MLPLayout((4, *hidden, head.n_outputs), "tanh", head, bias)
+
+
+@pytest.mark.parametrize("bias", [True, False])
+def test_normalised_columns_are_unit_columns_a_small_output_and_zero_biases(bias):
+    layout = policy_layout((8, 5), bias)
+    theta = normalised_columns(layout, 0.01, np.random.default_rng(0))
+    assert theta.shape == (layout.n_params,)
+    (w1, b1), (w2, b2), (w3, b3) = layout.unflatten(theta[None].astype(np.float32))
+    for w, norm in ((w1, 1.0), (w2, 1.0), (w3, 0.01)):
+        assert np.allclose(np.linalg.norm(w[0], axis=0), norm, rtol=1e-6)
+    assert not any(b.any() for b in (b1, b2, b3))
+
+
+def test_openai_es_starts_where_the_reference_code_starts():
+    layout = policy_layout()
+    representation = SimpleNamespace(n_params=layout.n_params, dtype=layout.dtype, layout=layout)
+    alg = OpenAIES(OpenAIES.Settings(), representation, np.random.default_rng(4))
+    assert np.array_equal(alg.theta, normalised_columns(layout, 0.01, np.random.default_rng(4)))
+    normal = OpenAIES(OpenAIES.Settings(init="normal"), representation, np.random.default_rng(4))
+    assert np.array_equal(normal.theta, 0.1 * np.random.default_rng(4).standard_normal(len(alg.theta)))
+
+
+def test_a_run_made_before_init_existed_keeps_the_normal_start(tmp_path):
+    cfg = evolve.make_config(None, {**TINY, "run.algorithm": "openai-es", "run.generations": 1})
+    path = evolve.run(cfg, name="then", directory=tmp_path).path / "config.toml"
+    assert load_file(path).algorithm.init == "normc"
+    path.write_text(path.read_text().replace('init = "normc"\n', ""))  # as evolve 0.3 wrote it
+    assert load_file(path).algorithm.init == "normal"
 
 
 def test_openai_es_converges_on_a_sphere():
@@ -280,6 +320,7 @@ def test_ars_converges_on_a_sphere():
         ("openai-es", {"pop_size": 7}, "pop_size", None),
         ("openai-es", {"pop_size": 1}, "pop_size", None),
         ("openai-es", {"learning_rate": 0.0}, "learning_rate", None),
+        ("openai-es", {"init": "xavier"}, "init", None),
         ("pgpe", {"radius_init": -1.0}, "radius_init", None),
         ("pgpe", {"pop_size": 9}, "pop_size", None),
         ("pgpe", {"pop_size": 0}, "pop_size", None),

@@ -15,8 +15,11 @@ ascent step (`optimizers.Adam`).
 Defaults: noise_std 0.02, learning_rate 0.01 (Adam) and l2_coeff 0.005 are those of the paper's
 MuJoCo experiments, as in the reference code's `configurations/humanoid.json`
 (openai/evolution-strategies-starter); Adam's eps is that code's 1e-8. pop_size 100 is evolve's
-usual size (the paper's batches are far larger, 10,000 episodes for Humanoid) and init_std is
-evolve's: the reference code starts from its network's own initialisation.
+usual size (the paper's batches are far larger, 10,000 episodes for Humanoid). theta starts as
+the reference code's network does (`init = "normc"`, `policies.initialisers.normalised_columns`):
+zero biases and small outputs that still depend on the observation. Evolve's earlier N(0, 0.1)
+start (`init = "normal"`) could hold one action in every state, where perturbations of sigma 0.02
+change nothing and the search never moves: seed 1 of `cartpole` scored 9.3 at every generation.
 
 Where the reference code differs from the paper:
 - It computes g = 1 / n sum (F(+) - F(-)) eps_i, without the 1 / sigma (es.py, `g /=
@@ -41,6 +44,7 @@ from evolve.algorithms.antithetic import AntitheticSearch
 from evolve.algorithms.optimizers import Adam, prefixed, unprefixed
 from evolve.config.fields import setting
 from evolve.core.shaping import centered_ranks
+from evolve.policies.initialisers import normalised_columns
 
 if TYPE_CHECKING:
     from evolve.policies.vectors import ParameterVectors
@@ -56,8 +60,18 @@ class OpenAIESSettings:
     noise_std: float = setting(0.02, above=0.0, doc="sigma, the std of the perturbations")
     learning_rate: float = setting(0.01, above=0.0, doc="Adam's step size")
     l2_coeff: float = setting(0.005, low=0.0, doc="L2 weight decay: the step follows g - l2 theta")
+    init: str = setting(
+        "normc",
+        choices=("normc", "normal"),
+        before="normal",
+        doc=(
+            "initial theta: normc, the reference code's network initialisation (each unit's "
+            "weights of norm 1, 0.01 on the output layer, zero biases); normal: N(0, init_std). "
+            "A run made before this key existed resumes with normal"
+        ),
+    )
     init_std: float = setting(
-        0.1, low=0.0, doc="std of the initial theta, N(0, init_std) (0: zeros)"
+        0.1, low=0.0, doc="std of the initial theta with init = normal, N(0, init_std) (0: zeros)"
     )
 
     def check(self) -> list[tuple[str, str]]:
@@ -104,7 +118,10 @@ class OpenAIES(AntitheticSearch[OpenAIESSettings]):
     ) -> None:
         super().__init__(settings, representation, rng)
         self.pairs = settings.pop_size // 2
-        self.theta = settings.init_std * rng.standard_normal(self.n_params)
+        if settings.init == "normc":
+            self.theta = normalised_columns(representation.layout, 0.01, rng)
+        else:
+            self.theta = settings.init_std * rng.standard_normal(self.n_params)
         self.adam = Adam(self.n_params, lr=settings.learning_rate, eps=1e-8)
 
     def scale(self) -> float:

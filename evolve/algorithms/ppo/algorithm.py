@@ -39,7 +39,7 @@ from evolve.config.fields import setting
 from evolve.core.algorithm import POLICY_GRADIENT, Algorithm, Recorded, Records
 from evolve.errors import UsageError
 from evolve.policies.heads import BoxHead
-from evolve.policies.mlp import MLPLayout
+from evolve.policies.initialisers import orthogonal
 from evolve.policies.normalization import Moments, ObsStats
 from evolve.policies.vectors import ParameterVectors
 
@@ -86,24 +86,6 @@ class PPOSettings:
     reward_clip: float = setting(10.0, above=0.0, doc="clip of the scaled rewards")
     log_std_init: float = setting(0.0, doc="initial log std of Box actions")
     value_hidden: tuple[int, ...] = setting([64, 64], low=1, doc="value network's hidden layers")
-
-
-def orthogonal(layout: MLPLayout, output_gain: float, rng: np.random.Generator) -> np.ndarray:
-    """Orthogonal weights (gain sqrt(2) on hidden layers, `output_gain` on the last), zero biases.
-
-    Stable-Baselines3's initialisation: 0.01 for the policy's output, 1 for the value's. In the
-    layout's own order (`MLPLayout.pieces`), so a layout without biases gets none.
-    """
-    parts = []
-    pieces = layout.pieces()
-    for k, p in enumerate(pieces):
-        gain = output_gain if k == len(pieces) - 1 else math.sqrt(2.0)
-        a = rng.standard_normal((max(p.inputs, p.outputs), min(p.inputs, p.outputs)))
-        q, r = np.linalg.qr(a)
-        q = q * np.sign(np.diag(r))
-        w = q if p.inputs >= p.outputs else q.T
-        parts += [gain * w.ravel(), *([np.zeros(p.outputs)] if p.biases is not None else [])]
-    return np.concatenate(parts)
 
 
 class PPO(Algorithm[PPOSettings]):

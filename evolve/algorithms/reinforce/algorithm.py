@@ -21,7 +21,7 @@ from evolve.algorithms.reinforce import gradient as pg
 from evolve.config.fields import setting
 from evolve.core.algorithm import POLICY_GRADIENT, Algorithm
 from evolve.policies.heads import BoxHead
-from evolve.policies.mlp import MLPLayout
+from evolve.policies.initialisers import glorot_uniform
 from evolve.policies.vectors import ParameterVectors
 
 if TYPE_CHECKING:
@@ -36,16 +36,6 @@ class ReinforceSettings:
 
     learning_rate: float = setting(0.01, above=0.0, doc="Adam learning rate")
     discount: float = setting(0.95, low=0.0, high=1.0, doc="discount factor of the returns")
-
-
-def glorot_uniform(layout: MLPLayout, rng: np.random.Generator) -> np.ndarray:
-    """Keras' default Dense initialisation: U(+-sqrt(6 / (fan_in + fan_out))) weights, zero biases."""
-    parts = []
-    for p in layout.pieces():
-        limit = np.sqrt(6.0 / (p.inputs + p.outputs))
-        parts += [rng.uniform(-limit, limit, p.inputs * p.outputs)]
-        parts += [np.zeros(p.outputs)] if p.biases is not None else []
-    return np.concatenate(parts)
 
 
 class Reinforce(Algorithm[ReinforceSettings]):

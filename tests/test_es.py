@@ -100,7 +100,9 @@ def test_one_step_is_adam_on_the_ranked_gradient_less_the_weight_decay():
     # larger than the ranked gradient (|g| <= 0.5 * sqrt(n) / sigma here) pulls every parameter
     # lr towards zero; without it the step follows the gradient's signs.
     for l2, expect in ((0.0, None), (1e6, "decay")):
-        alg = make(OpenAIES, n=4, pop_size=10, init="normal", init_std=1.0, l2_coeff=l2, learning_rate=0.01)
+        alg = make(
+            OpenAIES, n=4, pop_size=10, init="normal", init_std=1.0, l2_coeff=l2, learning_rate=0.01
+        )
         theta0 = alg.theta.copy()
         x = alg.ask()
         eps = (x[0::2].astype(np.float64) - theta0) / alg.settings.noise_std
@@ -147,7 +149,9 @@ def test_openai_es_starts_where_the_reference_code_starts():
     alg = OpenAIES(OpenAIES.Settings(), representation, np.random.default_rng(4))
     assert np.array_equal(alg.theta, normalised_columns(layout, 0.01, np.random.default_rng(4)))
     normal = OpenAIES(OpenAIES.Settings(init="normal"), representation, np.random.default_rng(4))
-    assert np.array_equal(normal.theta, 0.1 * np.random.default_rng(4).standard_normal(len(alg.theta)))
+    assert np.array_equal(
+        normal.theta, 0.1 * np.random.default_rng(4).standard_normal(len(alg.theta))
+    )
 
 
 def test_a_run_made_before_init_existed_keeps_the_normal_start(tmp_path):

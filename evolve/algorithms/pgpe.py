@@ -24,7 +24,10 @@ starts with sigma = radius_init / sqrt(n), so the radius, like ClipUp's step, is
 parameter space, whatever n. The centre starts at zero (EvoTorch's NEProblem draws it in +-1e-5).
 
 Defaults are those of the ClipUp paper's LunarLanderContinuous experiment, as EvoTorch's
-`examples/scripts/rl_clipup.py` reproduces it: pop_size 200, max_speed 0.3 with
+`examples/scripts/rl_clipup.py` reproduces it, but for the population: pop_size 50, where the
+paper has 200, because on the classic presets at one episode per candidate 50 took fewer env
+steps everywhere it was measured (docs/results.md: CartPole 142,124 against 406,430, Acrobot
+5/5 against 4/5, LunarLander 667,651 against 1,810,434, medians over seeds); max_speed 0.3 with
 center_learning_rate = max_speed / 2 = 0.15 (the paper's rule; that script now uses 0.75 x
 max_speed), radius_init 4.5 = 15 x max_speed (that script's rule for every experiment),
 stdev_learning_rate 0.1, and momentum 0.9 and stdev_max_change 0.2, EvoTorch's own defaults.
@@ -56,7 +59,7 @@ class PGPESettings:
     """The `[pgpe]` section."""
 
     pop_size: int = setting(
-        200, low=2, doc="candidates per generation: pop_size / 2 symmetric pairs"
+        50, low=2, doc="candidates per generation: pop_size / 2 symmetric pairs"
     )
     center_learning_rate: float = setting(0.15, above=0.0, doc="ClipUp's step size (a length)")
     max_speed: float = setting(

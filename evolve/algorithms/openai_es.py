@@ -14,8 +14,9 @@ ascent step (`optimizers.Adam`).
 
 Defaults: noise_std 0.02, learning_rate 0.01 (Adam) and l2_coeff 0.005 are those of the paper's
 MuJoCo experiments, as in the reference code's `configurations/humanoid.json`
-(openai/evolution-strategies-starter); Adam's eps is that code's 1e-8. pop_size 100 is evolve's
-usual size (the paper's batches are far larger, 10,000 episodes for Humanoid). theta starts as
+(openai/evolution-strategies-starter); Adam's eps is that code's 1e-8. pop_size 50 is evolve's
+(the paper's batches are far larger, 10,000 episodes for Humanoid): at one episode per candidate
+it took fewer env steps than 100 on every classic preset measured (docs/results.md). theta starts as
 the reference code's network does (`init = "normc"`, `policies.initialisers.normalised_columns`):
 zero biases and small outputs that still depend on the observation. Evolve's earlier N(0, 0.1)
 start (`init = "normal"`) could hold one action in every state, where perturbations of sigma 0.02
@@ -55,7 +56,7 @@ class OpenAIESSettings:
     """The `[openai-es]` section."""
 
     pop_size: int = setting(
-        100, low=2, doc="candidates per generation: pop_size / 2 mirrored pairs"
+        50, low=2, doc="candidates per generation: pop_size / 2 mirrored pairs"
     )
     noise_std: float = setting(0.02, above=0.0, doc="sigma, the std of the perturbations")
     learning_rate: float = setting(0.01, above=0.0, doc="Adam's step size")

@@ -55,9 +55,7 @@ if TYPE_CHECKING:
 class OpenAIESSettings:
     """The `[openai-es]` section."""
 
-    pop_size: int = setting(
-        50, low=2, doc="candidates per generation: pop_size / 2 mirrored pairs"
-    )
+    pop_size: int = setting(50, low=2, doc="candidates per generation: pop_size / 2 mirrored pairs")
     noise_std: float = setting(0.02, above=0.0, doc="sigma, the std of the perturbations")
     learning_rate: float = setting(0.01, above=0.0, doc="Adam's step size")
     l2_coeff: float = setting(0.005, low=0.0, doc="L2 weight decay: the step follows g - l2 theta")

@@ -127,7 +127,7 @@ def test_weight_decay_shrinks_parameters_the_fitness_ignores():
 
 
 def policy_layout(hidden=(8,), bias=True):
-    """A small MLP's layout: 4 observations to 2 discrete actions."""
+    """A small MLP's layout: 4 observations to 3 discrete actions."""
     head = heads.for_space(gym.spaces.Discrete(3), 0.1, "tanh")
     return MLPLayout((4, *hidden, head.n_outputs), "tanh", head, bias)
 

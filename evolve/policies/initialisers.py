@@ -7,10 +7,22 @@ and OpenAI-ES's normalised columns (its starter code's `normc_initializer`).
 """
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
-from evolve.policies.mlp import MLPLayout
+from evolve.policies.mlp import MLPLayout, Piece
+
+
+def _zero_biases(layout: MLPLayout, weights: Callable[[Piece, bool], np.ndarray]) -> np.ndarray:
+    """The flat vector of each layer's `weights(piece, is_last)`, then its zero biases if any."""
+    parts = []
+    pieces = layout.pieces()
+    for k, p in enumerate(pieces):
+        parts.append(np.ravel(weights(p, k == len(pieces) - 1)))
+        if p.biases is not None:
+            parts.append(np.zeros(p.outputs))
+    return np.concatenate(parts)
 
 
 def orthogonal(layout: MLPLayout, output_gain: float, rng: np.random.Generator) -> np.ndarray:
@@ -18,26 +30,24 @@ def orthogonal(layout: MLPLayout, output_gain: float, rng: np.random.Generator) 
 
     Stable-Baselines3's initialisation: 0.01 for the policy's output, 1 for the value's.
     """
-    parts = []
-    pieces = layout.pieces()
-    for k, p in enumerate(pieces):
-        gain = output_gain if k == len(pieces) - 1 else math.sqrt(2.0)
+
+    def weights(p: Piece, last: bool) -> np.ndarray:
         a = rng.standard_normal((max(p.inputs, p.outputs), min(p.inputs, p.outputs)))
         q, r = np.linalg.qr(a)
         q = q * np.sign(np.diag(r))
-        w = q if p.inputs >= p.outputs else q.T
-        parts += [gain * w.ravel(), *([np.zeros(p.outputs)] if p.biases is not None else [])]
-    return np.concatenate(parts)
+        return (output_gain if last else math.sqrt(2.0)) * (q if p.inputs >= p.outputs else q.T)
+
+    return _zero_biases(layout, weights)
 
 
 def glorot_uniform(layout: MLPLayout, rng: np.random.Generator) -> np.ndarray:
     """Keras' default Dense initialisation: U(+-sqrt(6 / (fan_in + fan_out))) weights, zero biases."""
-    parts = []
-    for p in layout.pieces():
+
+    def weights(p: Piece, last: bool) -> np.ndarray:
         limit = np.sqrt(6.0 / (p.inputs + p.outputs))
-        parts += [rng.uniform(-limit, limit, p.inputs * p.outputs)]
-        parts += [np.zeros(p.outputs)] if p.biases is not None else []
-    return np.concatenate(parts)
+        return rng.uniform(-limit, limit, p.inputs * p.outputs)
+
+    return _zero_biases(layout, weights)
 
 
 def normalised_columns(
@@ -50,11 +60,11 @@ def normalised_columns(
     differences still follow the observation, so a first generation's perturbations already
     change the actions, where N(0, 0.1) biases can hold one action in every state.
     """
-    parts = []
-    pieces = layout.pieces()
-    for k, p in enumerate(pieces):
-        norm = output_norm if k == len(pieces) - 1 else 1.0
+
+    def weights(p: Piece, last: bool) -> np.ndarray:
         w = rng.standard_normal((p.inputs, p.outputs))
-        w *= norm / np.sqrt(np.square(w).sum(axis=0, keepdims=True))
-        parts += [w.ravel(), *([np.zeros(p.outputs)] if p.biases is not None else [])]
-    return np.concatenate(parts)
+        return w * (
+            (output_norm if last else 1.0) / np.sqrt(np.square(w).sum(axis=0, keepdims=True))
+        )
+
+    return _zero_biases(layout, weights)
